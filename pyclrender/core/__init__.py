@@ -1,0 +1,1 @@
+"""Core kernels and their numpy references: RNG, direction sampling, BRDFs, spherical harmonics."""
