@@ -1,0 +1,1 @@
+"""Local PCA compression (LPCA, SortCluster-LPCA, SortMeans++); installed as pyclrender.compression."""

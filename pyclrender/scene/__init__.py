@@ -1,0 +1,1 @@
+"""Scenes: meshes, materials, emitters and camera as flat numpy arrays; file loaders."""

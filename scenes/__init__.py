@@ -1,0 +1,1 @@
+"""Built-in scenes, procedural where possible; shipped inside the package as pyclrender.scenes."""
