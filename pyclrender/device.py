@@ -106,6 +106,17 @@ def describe(device, index: Optional[int] = None) -> dict:
     return info
 
 
+def _labels(d) -> str:
+    """What a name substring is matched against: device and platform names, 'pocl', the type."""
+    words = [d.name, d.platform.name]
+    if isinstance(d, _PlatformView):
+        return " ".join(words).lower()
+    if is_pocl(d):
+        words.append("pocl")
+    words.append(device_type_name(d))
+    return " ".join(words).lower()
+
+
 def _match(devices: Sequence, spec: str, source: str):
     spec = spec.strip()
     if spec.isdigit():
@@ -116,7 +127,7 @@ def _match(devices: Sequence, spec: str, source: str):
             f"{source}={spec!r}: there are only {len(devices)} devices (0..{len(devices) - 1}); "
             "see `pyclrender devices`")
     low = spec.lower()
-    hits = [d for d in devices if low in d.name.lower() or low in d.platform.name.lower()]
+    hits = [d for d in devices if low in _labels(d)]
     if hits:
         return hits[0]
     names = ", ".join(f"{i}: {d.name.strip()} ({d.platform.name.strip()})"
@@ -258,8 +269,12 @@ def build_source(ctx, device, source: str, label: str, defines: Iterable[str] = 
 
 
 def build_program(ctx, device, filename: str, defines: Iterable[str] = ()):
-    """Build ``kernels/filename``; ``#line`` makes the build log name that file and its lines."""
-    source = f'#line 1 "{filename}"\n' + (kernel_dir() / filename).read_text()
+    """Build ``kernels/filename`` through an ``#include``, so that every compiler's build log names
+    the file and its lines (Oclgrind ignores ``#line``) and PyOpenCL's cache hashes its contents."""
+    if not (kernel_dir() / filename).is_file():
+        raise FileNotFoundError(f"no kernel source kernels/{filename} in {kernel_dir()}")
+    source = f'#include "{filename}"\n'
+
     return build_source(ctx, device, source, f"kernels/{filename}", defines)
 
 

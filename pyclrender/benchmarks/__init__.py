@@ -1,0 +1,1 @@
+"""Measurements behind ``pyclrender bench ...``: medians of repeated runs, never timed tests."""
