@@ -42,7 +42,8 @@ def test_low_bands_are_sloans_real_polynomials(rng):
     d = np.concatenate([special_dirs(), random_dirs(rng, 50)])
     x, y, z = d.T
     c0, c1 = math.sqrt(1 / FOUR_PI), math.sqrt(3 / FOUR_PI)
-    c2, c20, c22 = math.sqrt(15 / FOUR_PI), math.sqrt(5 / (16 * math.pi)), math.sqrt(15 / (16 * math.pi))
+    c2, c20 = math.sqrt(15 / FOUR_PI), math.sqrt(5 / (16 * math.pi))
+    c22 = math.sqrt(15 / (16 * math.pi))
     want = np.stack([np.full_like(x, c0), c1 * y, c1 * z, c1 * x,
                      c2 * x * y, c2 * y * z, c20 * (3 * z * z - 1), c2 * x * z,
                      c22 * (x * x - y * y)], axis=1)
@@ -56,7 +57,8 @@ def test_numpy_matches_scipy_real_basis_for_all_l_up_to_8(rng):
     want = real_sh_from_scipy(d, MAX_LMAX)
     np.testing.assert_allclose(sh_eval_numpy(d, MAX_LMAX), want, rtol=0, atol=1e-10)
     for lmax in range(MAX_LMAX):  # a lower lmax is a prefix of the full vector
-        np.testing.assert_array_equal(sh_eval_numpy(d, lmax), sh_eval_numpy(d, 8)[:, :n_coeffs(lmax)])
+        np.testing.assert_array_equal(sh_eval_numpy(d, lmax),
+                                      sh_eval_numpy(d, 8)[:, :n_coeffs(lmax)])
 
 
 def test_poles_are_zonal_with_closed_form_values():
@@ -66,8 +68,8 @@ def test_poles_are_zonal_with_closed_form_values():
         for m in range(-l, l + 1):
             i = sh_index(l, m)
             if m == 0:
-                np.testing.assert_allclose(y[:, i], np.array([1, (-1) ** l]) * np.sqrt((2 * l + 1) / FOUR_PI),
-                                           rtol=1e-14)
+                want = np.array([1, (-1) ** l]) * math.sqrt((2 * l + 1) / FOUR_PI)
+                np.testing.assert_allclose(y[:, i], want, rtol=1e-14)
             else:
                 assert np.all(y[:, i] == 0.0)
 
@@ -144,7 +146,8 @@ def test_projection_of_a_constant_is_only_y00():
 
 def ramamoorthi_hanrahan_a(l):
     """A_l of the clamped cosine (Ramamoorthi & Hanrahan 2001, eq. 8), from its closed form:
-    pi, 2pi/3 for l = 0, 1; 0 for odd l > 1; else 2pi (-1)^(l/2-1) / ((l+2)(l-1)) l!/(2^l (l/2)!^2)."""
+    pi, 2pi/3 for l = 0, 1; 0 for odd l > 1;
+    else 2pi (-1)^(l/2-1) / ((l+2)(l-1)) * l! / (2^l (l/2)!^2)."""
     if l == 0:
         return math.pi
     if l == 1:
@@ -241,7 +244,7 @@ def test_header_tables_are_the_recurrence_constants():
     for name, want in zip(("SH_DIAG", "SH_A", "SH_B"), recurrence_tables(MAX_LMAX)):
         body = re.search(name + r"\[[^\]]*\] = \{(.*?)\};", text, re.S).group(1)
         body = re.sub(r"/\*.*?\*/", "", body, flags=re.S)
-        got = np.array([float(v.rstrip("f")) for v in body.replace("\n", " ").split(",") if v.strip()])
+        got = np.array([float(v.strip().rstrip("f")) for v in body.split(",") if v.strip()])
         np.testing.assert_array_equal(got.astype(np.float32), want.astype(np.float32), err_msg=name)
 
 

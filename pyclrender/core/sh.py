@@ -1,4 +1,4 @@
-"""Real orthonormal spherical harmonics up to l = 8: numpy reference and the kernel of ``kernels/sh.cl``.
+"""Real orthonormal spherical harmonics up to l = 8: numpy reference, ``kernels/sh.cl`` wrapper.
 
 Conventions
 -----------
@@ -64,7 +64,8 @@ def lmax_from_n_bands(n_bands: int) -> int:
     try:
         n = operator.index(n_bands)
     except TypeError:
-        raise ValueError(f"n_bands must be an integer in 1..{MAX_LMAX + 1}, got {n_bands!r}") from None
+        raise ValueError(
+            f"n_bands must be an integer in 1..{MAX_LMAX + 1}, got {n_bands!r}") from None
     if isinstance(n_bands, bool) or not 1 <= n <= MAX_LMAX + 1:
         raise ValueError(f"n_bands must be an integer in 1..{MAX_LMAX + 1}, got {n_bands!r}")
     return n - 1
