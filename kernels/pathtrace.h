@@ -1,0 +1,126 @@
+/* Unidirectional path tracing with next-event estimation and multiple importance sampling (power
+ * heuristic, Veach 1997), Russian roulette after a few bounces.
+ *
+ * Besides the total, each sample is split into the buffers the caching methods are judged on:
+ *   direct   light reaching the first hit straight from a light (NEE + MIS-weighted BSDF hits),
+ *   indirect everything that arrives at the first hit after at least one more bounce,
+ *   glossy   the part of `indirect` reflected by the glossy lobe at the first hit: the first
+ *            bounce's throughput f cos / pdf is split into the lobe's share f_glossy cos / pdf,
+ *            an unbiased split since f = f_diffuse + f_glossy.
+ * Emission seen straight from the camera goes to the total only.
+ */
+#ifndef PYCLRENDER_PATHTRACE_H
+#define PYCLRENDER_PATHTRACE_H
+
+#include "philox.h"
+#include "frame.h"
+#include "bsdf.h"
+#include "light_sampling.h"
+
+#define PT_RR_DEPTH 3
+
+typedef struct {
+    float3 beauty, direct, indirect, glossy, normal;
+    float depth;
+} pt_sample_t;
+
+inline float pt_power_heuristic(float a, float b)
+{
+    const float a2 = a * a, b2 = b * b;
+    return a2 + b2 > 0.0f ? a2 / (a2 + b2) : 0.0f;
+}
+
+inline float pt_max3(float3 v) { return fmax(v.x, fmax(v.y, v.z)); }
+
+/* Light from the scene along the ray (o, d), traced through at most max_depth bounces; adds the
+ * rays it traces (closest-hit and shadow) to *n_rays. */
+inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int max_depth,
+                            uint *n_rays)
+{
+    pt_sample_t out;
+    out.beauty = out.direct = out.indirect = out.glossy = out.normal = (float3)(0.0f);
+    out.depth = 0.0f;
+    float3 beta = (float3)(1.0f);        /* path throughput */
+    float3 beta_glossy = (float3)(0.0f); /* the same through the first hit's glossy lobe */
+    float prev_pdf = 0.0f;               /* BSDF pdf of the last bounce (for MIS) */
+    for (int depth = 0;; ++depth) {
+        surface_t s;
+        *n_rays += 1u;
+        const int hit = scene_intersect(S, o, d, 0.0f, INFINITY, &s);
+        /* Emission found by this ray: from the camera (depth 0), or MIS-weighted after a bounce. */
+        float3 Le = (float3)(0.0f);
+        float w = 1.0f;
+        if (!hit) {
+            Le = env_radiance(S, d);
+            if (depth > 0 && S->env_light >= 0)
+                w = pt_power_heuristic(prev_pdf, S->lights[S->env_light].pmf * env_pdf(S, d));
+        } else if (s.light >= 0 && s.front) {
+            __global const light_t *l = S->lights + s.light;
+            Le = light_rgb(l);
+            if (depth > 0)
+                w = pt_power_heuristic(prev_pdf, area_light_pdf(l, s.t, dot(s.ng, -d)));
+        }
+        if (depth == 0) {
+            out.beauty += Le;
+            if (hit) { out.normal = s.ns; out.depth = s.t; }
+        } else {
+            const float3 c = beta * Le * w;
+            if (depth == 1) out.direct += c; else out.indirect += c;
+            if (depth >= 2) out.glossy += beta_glossy * Le * w;
+        }
+        if (!hit || depth >= max_depth) break;
+
+        const Material m = S->materials[s.material];
+        const frame_t f = frame_from_normal(s.ns);
+        const float3 wo = frame_to_local(f, -d);
+        if (wo.z <= 0.0f) break;           /* shading normal turned away from the viewer */
+
+        /* Next-event estimation. */
+        const float3 ul = (float3)(rng_next(r), rng_next(r), rng_next(r));
+        const light_sample_t ls = light_sample(S, s.p, ul);
+        if (ls.pdf > 0.0f && dot(ls.wi, s.ng) > 0.0f) {
+            const float3 wi = frame_to_local(f, ls.wi);
+            const float3 fr = bsdf_diffuse(&m, wi, wo) + bsdf_glossy(&m, wi, wo);
+            if (pt_max3(fr) > 0.0f) {
+                const float3 so = scene_offset(S, &s, ls.wi);
+                const float tmax = isinf(ls.dist) ? INFINITY : ls.dist * (1.0f - 1e-4f) - S->eps;
+                *n_rays += 1u;
+                if (!scene_occluded(S, so, ls.wi, tmax)) {
+                    const float wl = ls.delta ? 1.0f
+                                   : pt_power_heuristic(ls.pdf, bsdf_pdf(&m, wi, wo));
+                    const float3 c = beta * fr * ls.L * (wi.z * wl / ls.pdf);
+                    if (depth == 0) out.direct += c; else out.indirect += c;
+                    if (depth >= 1)
+                        out.glossy += beta_glossy * fr * ls.L * (wi.z * wl / ls.pdf);
+                }
+            }
+        }
+
+        /* Continue the path by sampling the material. */
+        const float3 ub = (float3)(rng_next(r), rng_next(r), rng_next(r));
+        float3 wi;
+        float pdf;
+        if (!bsdf_sample(&m, wo, ub, &wi, &pdf)) break;
+        const float3 wi_world = frame_to_world(f, wi);
+        if (dot(wi_world, s.ng) <= 0.0f) break;   /* below the true surface */
+        const float3 fd = bsdf_diffuse(&m, wi, wo), fg = bsdf_glossy(&m, wi, wo);
+        const float k = wi.z / pdf;
+        if (depth == 0) beta_glossy = beta * fg * k;
+        else beta_glossy *= (fd + fg) * k;
+        beta *= (fd + fg) * k;
+        prev_pdf = pdf;
+        o = scene_offset(S, &s, wi_world);
+        d = wi_world;
+
+        if (depth + 1 >= PT_RR_DEPTH) {
+            const float q = fmin(0.95f, pt_max3(beta));
+            if (!(q > 0.0f) || rng_next(r) >= q) break;
+            beta /= q;
+            beta_glossy /= q;
+        }
+    }
+    out.beauty += out.direct + out.indirect;
+    return out;
+}
+
+#endif
