@@ -1,0 +1,342 @@
+"""A loader for the common subset of Mitsuba 3's XML scene format.
+
+Supported (anything else is a SceneError naming the element and its line):
+shapes ``obj``, ``ply``, ``rectangle``, ``cube``, ``sphere`` (tessellated); bsdfs ``diffuse``,
+``roughconductor`` (as GGX), ``twosided`` (unwrapped: our surfaces are two-sided anyway),
+``roughplastic`` (as the nearest layered material: a diffuse base scaled by 1 - F0 under a GGX
+lobe of constant reflectance F0, from the index of refraction: core.material refuses a diffuse
+base under Schlick's Fresnel, which would not conserve energy at grazing angles); emitters ``area``, ``point``, ``spot``, ``envmap``,
+``constant``; sensor ``perspective`` with an ``hdrfilm``; ``<default>`` and ``$name``;
+``<ref id>``. ``integrator``, ``sampler`` and ``rfilter`` do not describe the scene and are
+skipped. Defaults follow the Mitsuba 3 plugin reference.
+"""
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from . import shapes, transforms
+from .builder import SceneBuilder
+from .camera import Camera
+from .emitters import Emitter, environment_light
+from .errors import SceneError
+from .materials import Material, ggx, lambert
+from .meshes import load_mesh_file
+from .model import Scene
+from .xmltree import Node, parse_xml, property_value, substitute
+
+_PROPS = ("float", "integer", "boolean", "string", "rgb", "spectrum", "point", "vector",
+          "transform")
+_SKIPPED = ("integrator", "sampler", "rfilter")
+# Named indices of refraction from Mitsuba's table (those plastics are usually given with).
+_IOR = {"vacuum": 1.0, "air": 1.000277, "water": 1.333, "acrylic glass": 1.49,
+        "polypropylene": 1.49, "bk7": 1.5046, "pet": 1.575, "diamond": 2.419}
+
+
+class _Plugin:
+    """A plugin element's properties and sub-objects, with checks that name the line."""
+
+    def __init__(self, node: Node, loader: "_Loader", allowed: dict):
+        self.node, self.src = node, loader.src
+        self.kind = node.get("type")
+        self.where = f"{loader.src}:{node.line}: <{node.tag} type=\"{self.kind}\">"
+        self.props, self.objects = {}, []
+        for c in node.children:
+            if c.tag in _PROPS:
+                name = c.get("name")
+                if name not in allowed:
+                    raise SceneError(f"{loader.src}:{c.line}: unsupported parameter "
+                                     f"{name!r} of <{node.tag} type=\"{self.kind}\"> "
+                                     f"(supported: {sorted(allowed)})")
+                if c.tag not in allowed[name]:
+                    raise SceneError(f"{loader.src}:{c.line}: parameter {name!r} must be one "
+                                     f"of {allowed[name]}, got <{c.tag}>")
+                self.props[name] = property_value(c, loader.src)
+            else:
+                self.objects.append(c)
+
+    def get(self, name: str, default=None):
+        return self.props.get(name, default)
+
+
+_COLOR = ("rgb", "spectrum", "float")
+_MATRIX = ("transform",)
+
+
+class _Loader:
+    def __init__(self, source: str, base: Path):
+        self.src, self.base = source, base
+        self.b = SceneBuilder(Path(source).stem)
+        self.bsdfs: dict = {}
+        self.n_auto = 0
+
+    def unsupported(self, node: Node, context: str = ""):
+        desc = f"<{node.tag}" + (f" type=\"{node.get('type')}\"" if "type" in node.attrs else "")
+        raise SceneError(f"{self.src}:{node.line}: unsupported element {desc}>" + context)
+
+    # --- bsdfs ------------------------------------------------------------------------------
+    def bsdf(self, node: Node) -> Material:
+        kind = node.get("type")
+        name = node.get("id") or f"bsdf-line{node.line}"
+        if kind == "twosided":
+            p = _Plugin(node, self, {})
+            inner = [c for c in p.objects if c.tag in ("bsdf", "ref")]
+            if len(inner) != 1 or len(p.objects) != 1:
+                raise SceneError(f"{p.where}: twosided with {len(inner)} nested bsdfs is "
+                                 f"unsupported (one bsdf for both sides only)")
+            m = self.resolve_bsdf(inner[0])
+            return Material(name, m.diffuse, m.specular, m.exponent, m.alpha, m.lobe, m.fresnel)
+        if kind == "diffuse":
+            p = _Plugin(node, self, {"reflectance": _COLOR})
+            self.no_objects(p)
+            return lambert(name, self.rgb(p, "reflectance", 0.5))
+        if kind == "roughconductor":
+            p = _Plugin(node, self, {"alpha": ("float",), "alpha_u": ("float",),
+                                     "alpha_v": ("float",), "distribution": ("string",),
+                                     "material": ("string",), "specular_reflectance": _COLOR,
+                                     "sample_visible": ("boolean",)})
+            self.no_objects(p)
+            alpha = self.alpha(p)
+            material = p.get("material", "none")
+            if material != "none":
+                raise SceneError(f"{p.where}: material {material!r} is unsupported (conductor "
+                                 f"presets and eta/k are not modelled; use material=\"none\" "
+                                 f"with a specular_reflectance)")
+            return ggx(name, self.rgb(p, "specular_reflectance", 1.0), alpha, "none")
+        if kind == "roughplastic":
+            p = _Plugin(node, self, {"alpha": ("float",), "distribution": ("string",),
+                                     "int_ior": ("float", "string"),
+                                     "ext_ior": ("float", "string"),
+                                     "diffuse_reflectance": _COLOR,
+                                     "specular_reflectance": _COLOR,
+                                     "nonlinear": ("boolean",), "sample_visible": ("boolean",)})
+            self.no_objects(p)
+            eta = self.ior(p, "int_ior", 1.49) / self.ior(p, "ext_ior", 1.000277)
+            f0 = ((eta - 1) / (eta + 1)) ** 2  # Fresnel reflectance at normal incidence
+            ks = np.minimum(f0 * self.rgb(p, "specular_reflectance", 1.0), 1.0)
+            kd = self.rgb(p, "diffuse_reflectance", 0.5)
+            # A diffuse base under Schlick's factor (which tends to 1 at grazing angles) could
+            # exceed albedo 1, so core.material refuses it: the nearest layered material keeps
+            # Fresnel at its normal-incidence value, over the diffuse light the coating passes.
+            return ggx(name, ks, self.alpha(p), "none", kd=kd * (1.0 - ks))
+        self.unsupported(node)
+
+    def no_objects(self, p: _Plugin):
+        if p.objects:
+            self.unsupported(p.objects[0], f" inside {p.where.split(': ', 1)[1]}")
+
+    def rgb(self, p: _Plugin, name: str, default: float) -> np.ndarray:
+        v = np.asarray(p.get(name, default), dtype=np.float64).reshape(-1)
+        return np.repeat(v, 3) if v.size == 1 else v
+
+    def alpha(self, p: _Plugin) -> float:
+        dist = p.get("distribution", "beckmann")
+        if dist not in ("ggx", "beckmann"):
+            raise SceneError(f"{p.where}: distribution {dist!r} is unsupported")
+        if dist == "beckmann":
+            warnings.warn(f"{p.where}: Beckmann distribution approximated by GGX of the same "
+                          f"alpha", stacklevel=4)
+        au, av = p.get("alpha_u"), p.get("alpha_v")
+        if au is not None or av is not None:
+            if au != av:
+                raise SceneError(f"{p.where}: anisotropic roughness alpha_u={au}, alpha_v={av} "
+                                 f"is unsupported")
+            return float(au)
+        return float(p.get("alpha", 0.1))
+
+    def ior(self, p: _Plugin, name: str, default: float) -> float:
+        v = p.get(name, default)
+        if isinstance(v, str):
+            if v.lower() not in _IOR:
+                raise SceneError(f"{p.where}: {name} {v!r} is not a known material "
+                                 f"(one of {sorted(_IOR)}, or a number)")
+            v = _IOR[v.lower()]
+        return float(v)
+
+    def resolve_bsdf(self, node: Node) -> Material:
+        if node.tag == "ref":
+            rid = node.get("id")
+            if rid not in self.bsdfs:
+                raise SceneError(f"{self.src}:{node.line}: <ref id=\"{rid}\">: no bsdf with "
+                                 f"that id is defined above")
+            return self.bsdfs[rid]
+        return self.bsdf(node)
+
+    def material_name(self, node: Node) -> str:
+        """Name of a shape's bsdf: a ref's target, or an inline bsdf now added to the table."""
+        if node.tag == "ref":
+            return self.resolve_bsdf(node).name
+        m = self.bsdf(node)
+        self.b.add_material(m)
+        if node.get("id") is not None:
+            self.bsdfs[m.name] = m
+        return m.name
+
+    # --- shapes -----------------------------------------------------------------------------
+    def shape(self, node: Node) -> None:
+        kind = node.get("type")
+        common = {"to_world": _MATRIX, "flip_normals": ("boolean",)}
+        extra = {"obj": {"filename": ("string",), "face_normals": ("boolean",),
+                         "flip_tex_coords": ("boolean",)},
+                 "ply": {"filename": ("string",), "face_normals": ("boolean",)},
+                 "rectangle": {}, "cube": {},
+                 "sphere": {"center": ("point",), "radius": ("float",)}}
+        if kind not in extra:
+            self.unsupported(node)
+        p = _Plugin(node, self, common | extra[kind])
+        material, emission, source = None, None, f"{self.src}:{node.line}"
+        for c in p.objects:
+            if c.tag in ("bsdf", "ref") and material is None:
+                material = self.material_name(c)
+            elif c.tag == "emitter" and c.get("type") == "area" and emission is None:
+                q = _Plugin(c, self, {"radiance": _COLOR})
+                self.no_objects(q)
+                emission = self.rgb(q, "radiance", 1.0)
+            else:
+                self.unsupported(c, f" inside <shape type=\"{kind}\">")
+        if material is None:  # Mitsuba's default bsdf: diffuse of reflectance 0.5
+            if not self.b.has_material("default-diffuse"):
+                self.b.add_material(lambert("default-diffuse", 0.5))
+            material = "default-diffuse"
+        m = p.get("to_world", np.eye(4))
+        if kind in ("obj", "ply"):
+            path = Path(p.get("filename", ""))
+            path = path if path.is_absolute() else self.base / path
+            v, f, n = load_mesh_file(path, face_normals=p.get("face_normals", False))
+            source = str(path)
+        elif kind == "sphere":
+            radius = p.get("radius", 1.0)
+            if radius <= 0:
+                raise SceneError(f"{p.where}: radius must be > 0, got {radius}")
+            v, f, n = shapes.sphere(p.get("center", (0, 0, 0)), radius, 3)
+        else:
+            v, f, n = getattr(shapes, kind)()
+        name = node.get("id") or f"{kind}-line{node.line}"
+        self.b.add_mesh(name, v, f, material, transform=m, normals=n, emission=emission,
+                        source=source)
+
+    # --- emitters and sensor ----------------------------------------------------------------
+    def emitter(self, node: Node) -> None:
+        kind = node.get("type")
+        if kind == "point":
+            p = _Plugin(node, self, {"position": ("point",), "intensity": _COLOR,
+                                     "to_world": _MATRIX})
+            pos = p.get("position", p.get("to_world", np.eye(4))[:3, 3])
+            e = Emitter("point", radiance=self.rgb(p, "intensity", 1.0), position=pos)
+        elif kind == "spot":
+            p = _Plugin(node, self, {"intensity": _COLOR, "to_world": _MATRIX,
+                                     "cutoff_angle": ("float",), "beam_width": ("float",)})
+            m = p.get("to_world", np.eye(4))
+            cut = p.get("cutoff_angle", 20.0)
+            e = Emitter("spot", radiance=self.rgb(p, "intensity", 1.0), position=m[:3, 3],
+                        direction=m[:3, 2], cutoff_angle=cut,
+                        beam_width=p.get("beam_width", 0.75 * cut))
+        elif kind == "envmap":
+            p = _Plugin(node, self, {"filename": ("string",), "scale": ("float",),
+                                     "to_world": _MATRIX})
+            path = Path(p.get("filename", ""))
+            path = path if path.is_absolute() else self.base / path
+            if not path.is_file():
+                raise SceneError(f"{p.where}: filename: environment map {str(path)!r} not found")
+            e = environment_light(filename=str(path), scale=p.get("scale", 1.0),
+                                  to_world=p.get("to_world", np.eye(4)))
+        elif kind == "constant":
+            p = _Plugin(node, self, {"radiance": _COLOR})
+            e = environment_light(radiance=self.rgb(p, "radiance", 1.0))
+        else:
+            self.unsupported(node, " (area emitters go inside a shape)" if kind == "area" else "")
+        self.no_objects(p)
+        self.b.add_emitter(e)
+
+    def sensor(self, node: Node) -> None:
+        if node.get("type") != "perspective":
+            self.unsupported(node)
+        p = _Plugin(node, self, {"fov": ("float",), "fov_axis": ("string",),
+                                 "to_world": _MATRIX, "near_clip": ("float",),
+                                 "far_clip": ("float",)})
+        width, height = 768, 576  # hdrfilm's defaults
+        for c in p.objects:
+            if c.tag == "film" and c.get("type") == "hdrfilm":
+                f = _Plugin(c, self, {"width": ("integer",), "height": ("integer",),
+                                      "pixel_format": ("string",),
+                                      "component_format": ("string",),
+                                      "file_format": ("string",)})
+                width, height = f.get("width", width), f.get("height", height)
+                if any(o.tag != "rfilter" for o in f.objects):
+                    self.unsupported(next(o for o in f.objects if o.tag != "rfilter"))
+            elif c.tag not in ("sampler",):
+                self.unsupported(c, " inside <sensor>")
+        m = p.get("to_world", np.eye(4))
+        if np.linalg.det(m[:3, :3]) < 0:
+            warnings.warn(f"{p.where}: a mirroring to_world is not kept: the image will be the "
+                          f"mirror image of Mitsuba's", stacklevel=3)
+        eye, forward, up = m[:3, 3], m[:3, 2], m[:3, 1]
+        fov = vertical_fov(p.get("fov", 39.3077), p.get("fov_axis", "x"), width, height, p.where)
+        self.b.camera = Camera(tuple(eye), tuple(eye + forward / np.linalg.norm(forward)),
+                               tuple(up), fov, width, height)
+
+    def scene(self, root: Node) -> Scene:
+        if root.tag != "scene":
+            raise SceneError(f"{self.src}:{root.line}: the root element must be <scene>, "
+                             f"got <{root.tag}>")
+        for c in root.children:
+            if c.tag == "default" or c.tag in _SKIPPED:
+                continue
+            if c.tag == "bsdf":
+                if c.get("id") is None:
+                    raise SceneError(f"{self.src}:{c.line}: a top-level <bsdf> needs an id")
+                m = self.bsdf(c)
+                self.bsdfs[m.name] = m
+                self.b.add_material(m)
+            elif c.tag == "shape":
+                self.shape(c)
+            elif c.tag == "emitter":
+                self.emitter(c)
+            elif c.tag == "sensor":
+                self.sensor(c)
+            else:
+                self.unsupported(c)
+        return self.b.build()
+
+
+def vertical_fov(fov: float, axis: str, width: int, height: int, where: str) -> float:
+    """Mitsuba's ``fov`` along ``fov_axis`` as the vertical field of view in degrees."""
+    if axis == "smaller":
+        axis = "x" if width < height else "y"
+    elif axis == "larger":
+        axis = "x" if width > height else "y"
+    t = np.tan(np.radians(fov) / 2)
+    if axis == "x":
+        t *= height / width
+    elif axis == "diagonal":
+        t *= height / np.hypot(width, height)
+    elif axis != "y":
+        raise SceneError(f"{where}: fov_axis {axis!r} is unknown (x, y, diagonal, smaller, "
+                         f"larger)")
+    return float(np.degrees(2 * np.arctan(t)))
+
+
+def load_mitsuba_string(text: str, source: str = "<string>", base=None, **params) -> Scene:
+    """A Scene from Mitsuba 3 XML ``text``; ``params`` override its ``<default>`` values."""
+    root = parse_xml(text, source)
+    values = {}
+    for c in root.children:
+        if c.tag == "default":
+            if "name" not in c.attrs or "value" not in c.attrs:
+                raise SceneError(f"{source}:{c.line}: <default> needs name and value")
+            values[c.attrs["name"]] = c.attrs["value"]
+    values.update({k: str(v).lower() if isinstance(v, bool) else str(v)
+                   for k, v in params.items()})
+    substitute(root, values, source)
+    return _Loader(source, Path(base) if base is not None else Path.cwd()).scene(root)
+
+
+def load_mitsuba_scene(path, **params) -> Scene:
+    """Load a Mitsuba 3 XML scene file; relative file names resolve beside it."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: scene file not found")
+    text = path.read_text(encoding="utf-8")
+    return load_mitsuba_string(text, str(path), path.resolve().parent, **params)
