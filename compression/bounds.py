@@ -1,0 +1,151 @@
+"""Host side of the SortCluster bounds: per-pair quantities, per-vector thresholds, and the scan.
+
+The derivation and the float32 error argument are in ``kernels/lpca_bounds.cl``; in short, for x in
+cluster i, cluster j is pruned only when a lower bound of d(x, A_j) exceeds an upper bound of
+d_i(x) (B1 with the mean of i as anchor, B2 with the projection of x on A_i). Everything here is
+computed in float64 and rounded towards safety when it becomes float32: lower bounds round down
+(``_down32``), thresholds round up (``_up32``), and the float64 rounding of the distances
+themselves is covered by the slack ``gamma * S`` of :func:`.distance.error_scale`.
+
+:func:`bound_scan_numpy` is both the numpy path of the estimator (``device=None``) and the
+reference the kernel is tested against; :func:`bound_scan_device` runs the kernel.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyopencl as cl
+
+from ..core.launch import global_size, local_size_for
+from ..device import Runtime
+
+_F32 = np.float32
+
+
+def _down32(v) -> np.ndarray:
+    """The largest float32 at or below v (float32 rounding, then one step down: always <= v)."""
+    return np.nextafter(np.asarray(v, dtype=np.float64).astype(_F32), _F32(-np.inf))
+
+
+def _up32(v) -> np.ndarray:
+    """The smallest-ish float32 at or above v."""
+    return np.nextafter(np.asarray(v, dtype=np.float64).astype(_F32), _F32(np.inf))
+
+
+@dataclass
+class PairQuantities:
+    """Per-pair quantities of one iteration's model, float32, computed once per iteration."""
+    order: np.ndarray          # (k, k) int32: row i sorted by kappa_ij ascending (stable)
+    kappa_sorted: np.ndarray   # (k, k) float32 lower bounds of d(mu_i, A_j), along ``order``
+    a: np.ndarray              # (k, k) |r_ij|^2
+    g: np.ndarray              # (k, k, m) U_i r_ij
+    C: np.ndarray              # (k, k, m, m) U_j U_i^T
+    dmu: np.ndarray            # (k, k) >= |mu_i - mu_j|
+    gamma: float               # the float64 error scale of the host's distances
+
+
+def pair_quantities(means: np.ndarray, components: np.ndarray, gamma: float) -> PairQuantities:
+    """kappa, a, g and C for every ordered pair (i, j): O(k^2 D m) work, O(k^2 m^2) memory."""
+    k, m, D = components.shape
+    delta = means[:, None, :] - means[None, :, :]                    # [i, j] = mu_i - mu_j
+    # r_ij = (I - U_j^T U_j) delta_ij, from the explicit residual (no cancellation in |r|^2).
+    proj = np.einsum("ijd,jld->ijl", delta, components)
+    r = delta - np.einsum("ijl,jld->ijd", proj, components)
+    a = np.einsum("ijd,ijd->ij", r, r)
+    dmu = np.sqrt(np.einsum("ijd,ijd->ij", delta, delta))
+    g = np.einsum("ild,ijd->ijl", components, r)
+    flat = components.reshape(k * m, D)
+    C = (flat @ flat.T).reshape(k, m, k, m).transpose(2, 0, 1, 3)   # [i, j, l, l'] = u_jl . u_il'
+    # kappa lower bound: a carries a float64 error of at most gamma |delta|^2.
+    kappa_low = _down32(np.sqrt(np.maximum(a - gamma * dmu ** 2, 0.0)))
+    np.fill_diagonal(kappa_low, 0.0)
+    order = np.argsort(kappa_low, axis=1, kind="stable").astype(np.int32)
+    return PairQuantities(
+        order=order,
+        kappa_sorted=np.ascontiguousarray(np.take_along_axis(kappa_low, order, axis=1)),
+        a=a.astype(_F32), g=np.ascontiguousarray(g, dtype=_F32),
+        C=np.ascontiguousarray(C, dtype=_F32), dmu=_up32(dmu), gamma=float(gamma))
+
+
+def point_thresholds(d_sq: np.ndarray, rho_sq: np.ndarray, coef: np.ndarray, slack_scale: np.ndarray,
+                     gamma: float) -> tuple:
+    """Float32 inputs of the scan for vectors whose current cluster gave (d^2, rho^2, coef).
+
+    ``slack_scale`` is S_max = |x|^2 + max_j |mu_j|^2: every computed squared distance of x is
+    within gamma S_max of the truth. d_up^2 = d^2 + 3 gamma S_max then bounds the canonical d_i^2
+    from above and every other canonical d_j^2 from below by a margin (classify.py needs that).
+
+    Returns coef32 (n, m), thr1 (n,), thr2sq (n,).
+    """
+    slack = gamma * slack_scale
+    d_up = np.sqrt(d_sq + 3.0 * slack)
+    rho_up = np.sqrt(rho_sq + slack)
+    coef32 = np.ascontiguousarray(coef, dtype=_F32)
+    # |c - coef32| <= 2^-24 |c| (rounding) + gamma sqrt(S) (float64 error of c): 2^-23 covers both.
+    dc = 2.0 ** -23 * np.sqrt(np.einsum("ij,ij->i", coef, coef)) + gamma * np.sqrt(slack_scale)
+    return coef32, _up32(rho_up + d_up), _up32((2.0 * d_up + dc) ** 2)
+
+
+def bound_scan_numpy(labels: np.ndarray, coef32: np.ndarray, thr1: np.ndarray,
+                     thr2sq: np.ndarray, pq: PairQuantities) -> np.ndarray:
+    """Candidate mask (n, k) uint8: 1 where cluster j survives the bound tests (own cluster: 1).
+
+    Same float32 inputs and the same tests as the kernel, evaluated in float64 (the error term E
+    is the kernel's, so anything pruned here is pruned safely too).
+    """
+    n = len(labels)
+    k = pq.order.shape[0]
+    m = pq.g.shape[2]
+    cand = np.zeros((n, k), dtype=np.uint8)
+    if n == 0:
+        return cand
+    eps = float(np.finfo(_F32).eps)
+    kappa = np.empty((k, k))
+    np.put_along_axis(kappa, pq.order.astype(np.int64), pq.kappa_sorted.astype(np.float64), axis=1)
+    for i in np.unique(labels):
+        rows = np.nonzero(labels == i)[0]
+        c = coef32[rows].astype(np.float64)                           # (r, m)
+        ca = np.abs(c)
+        b1 = kappa[i][None, :] > thr1[rows, None].astype(np.float64)   # pruned by B1
+        g = pq.g[i].astype(np.float64)                                 # (k, m)
+        Cf = pq.C[i].astype(np.float64).reshape(k * m, m)              # rows (j, l)
+        Cc = (c @ Cf.T).reshape(-1, k, m)
+        tC = np.square((ca @ np.abs(Cf).T).reshape(-1, k, m)).sum(axis=2)
+        cc = np.einsum("rl,rl->r", c, c)[:, None]
+        a = pq.a[i].astype(np.float64)[None]
+        q = a + 2.0 * (c @ g.T) + cc - np.einsum("rjl,rjl->rj", Cc, Cc)
+        dm = pq.dmu[i].astype(np.float64)[None] + np.sqrt(cc)
+        err = ((6.0 * m + 16.0) * eps * (a + 2.0 * (ca @ np.abs(g).T) + cc + tC)
+               + 4.0 * pq.gamma * dm * dm)
+        b2 = q - err > thr2sq[rows, None].astype(np.float64)
+        keep = ~(b1 | b2)
+        keep[:, i] = True
+        cand[rows] = keep
+    return cand
+
+
+def bound_scan_device(rt: Runtime, labels: np.ndarray, coef32: np.ndarray, thr1: np.ndarray,
+                      thr2sq: np.ndarray, pq: PairQuantities, local_size=None) -> np.ndarray:
+    """The kernel ``lpca_bound_scan`` of kernels/lpca_bounds.cl; same result as the numpy path."""
+    n = len(labels)
+    k = pq.order.shape[0]
+    m = pq.g.shape[2]
+    cand = np.zeros((n, k), dtype=np.uint8)
+    if n == 0:
+        return cand
+    mf = cl.mem_flags
+
+    def buf(a, dtype):
+        return cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                         hostbuf=np.ascontiguousarray(a, dtype=dtype))
+
+    knl = rt.kernel("lpca_bounds.cl", "lpca_bound_scan", defines=(f"LPCA_M={m}",))
+    d_out = cl.Buffer(rt.ctx, mf.WRITE_ONLY, cand.nbytes)
+    ls = local_size_for(rt, knl, local_size)
+    knl(rt.queue, (global_size(n, ls),), ls, np.uint32(n), np.uint32(k),
+        buf(labels, np.int32), buf(coef32, _F32), buf(thr1, _F32), buf(thr2sq, _F32),
+        buf(pq.order, np.int32), buf(pq.kappa_sorted, _F32), buf(pq.a, _F32), buf(pq.g, _F32),
+        buf(pq.C, _F32), buf(pq.dmu, _F32), _F32(pq.gamma), d_out)
+    cl.enqueue_copy(rt.queue, cand, d_out)
+    return cand

@@ -1,0 +1,105 @@
+"""The LPCA loop as a generator of per-iteration states: classify, re-seed empties, PCA, objective.
+
+The estimator consumes it; tests run two strategies in lockstep and compare every iteration; a
+resumable CLI can checkpoint after each state. Iteration 0 is the PCA of the initial partition.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Iterator, Optional
+
+import numpy as np
+
+from ..device import Runtime
+from .classify import ClassifyStats, classify
+from .objective import objective_raw, point_residuals
+from .pca import fit_subspaces
+from .seeding import initial_partition
+
+
+@dataclass
+class IterationState:
+    """One iteration's model and what it cost."""
+    iteration: int
+    labels: np.ndarray
+    means: np.ndarray
+    components: np.ndarray
+    n_components: np.ndarray
+    phi_raw: float
+    stats: Optional[ClassifyStats]       # None for iteration 0 (seeding)
+    classify_s: float
+    pca_s: float
+    n_changed: int
+    n_reseeded: int
+    converged: bool = False
+
+
+def reseed_empty(labels: np.ndarray, residuals: np.ndarray, n_clusters: int) -> tuple:
+    """Give every empty cluster, in index order, the vector with the largest residual whose
+    cluster keeps at least one other vector (lowest index on ties). Returns (labels, count)."""
+    labels = labels.copy()
+    counts = np.bincount(labels, minlength=n_clusters)
+    resid = residuals.copy()
+    n = 0
+    for j in np.nonzero(counts == 0)[0]:
+        eligible = counts[labels] > 1
+        if not eligible.any():
+            break
+        r = int(np.argmax(np.where(eligible, resid, -np.inf)))
+        counts[labels[r]] -= 1
+        labels[r] = j
+        counts[j] = 1
+        resid[r] = -np.inf                     # a re-seeded vector is not taken twice
+        n += 1
+    return labels, n
+
+
+def _fix_empty(X, labels, means, components, k) -> tuple:
+    if np.all(np.bincount(labels, minlength=k) > 0):
+        return labels, 0
+    return reseed_empty(labels, point_residuals(X, labels, means, components), k)
+
+
+def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str, strategy: str,
+                    max_iter: int, tol: float, rng: np.random.Generator,
+                    rt: Runtime = None, sortmeans_reading: str = "R2") -> Iterator[IterationState]:
+    """Run LPCA on validated float64 data X (N, D); yield the state after every iteration.
+
+    Stops when the labels no longer change (that state has ``converged=True`` and repeats the
+    model), when the relative fall of phi is below ``tol``, or after ``max_iter`` iterations.
+    """
+    k, m = n_clusters, n_components
+    x_sq = np.einsum("ij,ij->i", X, X)
+    t0 = time.perf_counter()
+    labels, _ = initial_partition(X, k, init, rng, sortmeans_reading)
+    labels = np.asarray(labels, dtype=np.int64)
+    seed_s = time.perf_counter() - t0
+    zero = np.zeros((k, m, X.shape[1]))
+    start_means, _, _ = fit_subspaces(X, labels, k, 0)
+    labels, n_re = _fix_empty(X, labels, start_means, zero, k)
+    t0 = time.perf_counter()
+    means, comps, used = fit_subspaces(X, labels, k, m, previous_means=start_means)
+    pca_s = time.perf_counter() - t0
+    phi = objective_raw(X, labels, means, comps)
+    yield IterationState(0, labels, means, comps, used, phi, None, seed_s, pca_s, len(X), n_re)
+    for it in range(1, max_iter + 1):
+        t0 = time.perf_counter()
+        new, stats = classify(strategy, X, x_sq, means, comps, previous=labels, rt=rt)
+        classify_s = time.perf_counter() - t0
+        new, n_re = _fix_empty(X, new, means, comps, k)
+        n_changed = int(np.count_nonzero(new != labels))
+        if n_changed == 0:
+            yield IterationState(it, labels, means, comps, used, phi, stats, classify_s, 0.0, 0,
+                                 n_re, converged=True)
+            return
+        labels = new
+        t0 = time.perf_counter()
+        means, comps, used = fit_subspaces(X, labels, k, m, previous_means=means)
+        pca_s = time.perf_counter() - t0
+        phi_prev, phi = phi, objective_raw(X, labels, means, comps)
+        small_fall = phi_prev - phi <= tol * phi_prev
+        yield IterationState(it, labels, means, comps, used, phi, stats, classify_s, pca_s,
+                             n_changed, n_re, converged=bool(small_fall))
+        if small_fall:
+            return

@@ -1,0 +1,185 @@
+"""Seeding of LPCA: random vectors, k-means++, and the two readings of SortMeans++.
+
+* ``random``: k distinct vectors, uniformly.
+* ``kmeans++``: D^2 sampling (Arthur and Vassilvitskii 2007), one draw per seed.
+* SortMeans++ reading **R1**: the same k-means++ sped up by the triangle inequality. When seed s_t
+  is added, a vector whose nearest seed s_j is at distance D(x) cannot come closer to s_t when
+  |s_j - s_t| >= 2 D(x) (|x - s_t| >= |s_j - s_t| - D(x) >= D(x)); each seed's cell is kept sorted by
+  D(x), descending, so the vectors to examine are a prefix. Same random draws, same seeds.
+* SortMeans++ reading **R2**: k-means++ seeds refined by k-means whose assignment is Phillips's
+  sort-means (2002): centres sorted by distance from the current centre i, scan stopped at the
+  first centre with |c_i - c_j| >= 2 |x - c_i|. Its partition initialises LPCA.
+
+Seeds become the initial partition by one nearest-seed classification (ties to the lowest index).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Relative margin on the pruning tests, far above the relative rounding (D u) of squared
+# distances computed from explicit differences, so a pruned vector would not have moved.
+_MARGIN = 1e-9
+
+
+def _rowdist(A: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Squared distances of rows of A to s; per-row sums, so a row's value ignores the others."""
+    d = A - s
+    return np.square(d).sum(axis=1)
+
+
+def _draw(rng: np.random.Generator, d2: np.ndarray, chosen: list) -> int:
+    """One D^2-weighted draw (one uniform used); all weights 0 -> the first vector not chosen."""
+    pot = np.cumsum(d2)
+    u = rng.random() * pot[-1]
+    if not pot[-1] > 0:
+        taken = set(chosen)
+        return next((i for i in range(len(d2)) if i not in taken), 0)
+    return int(min(np.searchsorted(pot, u, side="right"), len(d2) - 1))
+
+
+def random_seeds(X: np.ndarray, k: int, rng: np.random.Generator) -> tuple:
+    """k distinct indices, uniformly. Returns (indices, distance computations = 0)."""
+    return np.sort(rng.choice(len(X), size=k, replace=False)), 0
+
+
+def kmeans_plusplus(X: np.ndarray, k: int, rng: np.random.Generator) -> tuple:
+    """Plain k-means++: returns (seed indices in draw order, distance computations)."""
+    first = int(rng.integers(len(X)))
+    chosen = [first]
+    d2 = _rowdist(X, X[first])
+    for _ in range(1, k):
+        t = _draw(rng, d2, chosen)
+        chosen.append(t)
+        np.minimum(d2, _rowdist(X, X[t]), out=d2)
+    return np.array(chosen), len(X) * k
+
+
+def kmeans_plusplus_sorted(X: np.ndarray, k: int, rng: np.random.Generator) -> tuple:
+    """SortMeans++ R1: k-means++ with triangle-inequality pruning; identical seeds and D^2."""
+    n = len(X)
+    first = int(rng.integers(n))
+    chosen = [first]
+    d2 = _rowdist(X, X[first])
+    cells = [np.argsort(-d2, kind="stable")]            # cell j: its vectors, D^2 descending
+    count = n
+    for t in range(1, k):
+        s_idx = _draw(rng, d2, chosen)
+        s = X[s_idx]
+        sd2 = _rowdist(X[np.array(chosen)], s)          # |s_j - s_t|^2
+        chosen.append(s_idx)
+        moved = []
+        for j, cell in enumerate(cells):
+            limit = sd2[j] / (4.0 * (1.0 + _MARGIN))    # examine only D^2 > |s_j - s_t|^2 / 4
+            m = int(np.searchsorted(-d2[cell], -limit, side="left"))
+            if m == 0:
+                continue
+            cand = cell[:m]
+            new = _rowdist(X[cand], s)
+            count += m
+            move = new < d2[cand]
+            if np.any(move):
+                d2[cand[move]] = new[move]
+                moved.append(cand[move])
+                cells[j] = np.concatenate([cand[~move], cell[m:]])
+        new_cell = np.concatenate(moved) if moved else np.zeros(0, dtype=np.int64)
+        cells.append(new_cell[np.argsort(-d2[new_cell], kind="stable")])
+    return np.array(chosen), count
+
+
+def nearest_center(X: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """Index of the nearest centre (brute force, ties to the lowest index)."""
+    x_sq = np.einsum("ij,ij->i", X, X)
+    d2 = x_sq[:, None] - 2.0 * X @ centers.T + np.einsum("ij,ij->i", centers, centers)[None]
+    return np.argmin(d2, axis=1)
+
+
+def sort_means_assign(X: np.ndarray, centers: np.ndarray, labels: np.ndarray) -> tuple:
+    """Phillips's sort-means assignment from the current labels: (labels, distance computations).
+
+    Exact nearest centres: j is skipped only when |c_i - c_j| >= 2 |x - c_i| (with a margin), which
+    gives |x - c_j| >= |x - c_i|. Ties go to the lowest index.
+    """
+    n, k = len(X), len(centers)
+    cd2 = np.square(centers[:, None, :] - centers[None, :, :]).sum(axis=2)
+    order = np.argsort(cd2, axis=1, kind="stable")
+    anchor_d2 = np.empty(n)
+    for i in range(k):
+        rows = np.nonzero(labels == i)[0]
+        if len(rows):
+            anchor_d2[rows] = _rowdist(X[rows], centers[i])
+    best, best_d2 = labels.copy(), anchor_d2.copy()
+    count = n
+    active = np.ones(n, dtype=bool)
+    for t in range(k):
+        js = order[labels, t]
+        active &= cd2[labels, js] <= 4.0 * anchor_d2 * (1.0 + _MARGIN)
+        rows = np.nonzero(active & (js != labels))[0]
+        if len(rows) == 0:
+            if not active.any():
+                break
+            continue
+        d2 = np.square(X[rows] - centers[js[rows]]).sum(axis=1)
+        count += len(rows)
+        better = (d2 < best_d2[rows]) | ((d2 == best_d2[rows]) & (js[rows] < best[rows]))
+        best[rows[better]] = js[rows[better]]
+        best_d2[rows[better]] = d2[better]
+    return best, count
+
+
+def sort_means(X: np.ndarray, seeds: np.ndarray, max_iter: int = 50) -> tuple:
+    """k-means (Lloyd) from the given seed vectors with sort-means assignment.
+
+    An empty cluster takes the vector farthest from its centre (lowest index on ties).
+    Returns (labels, iterations, distance computations).
+    """
+    k = len(seeds)
+    labels = nearest_center(X, X[seeds])
+    count = len(X) * k
+    for it in range(1, max_iter + 1):
+        counts = np.bincount(labels, minlength=k)
+        sums = np.zeros((k, X.shape[1]))
+        np.add.at(sums, labels, X)
+        centers = sums / np.maximum(counts, 1)[:, None]
+        for j in np.nonzero(counts == 0)[0]:
+            resid = np.square(X - centers[labels]).sum(axis=1)
+            big = np.bincount(labels, minlength=k)[labels] > 1   # never empty another cluster
+            r = int(np.argmax(np.where(big, resid, -1.0)))
+            labels[r] = j
+            centers[j] = X[r]
+        new, c = sort_means_assign(X, centers, labels)
+        count += c
+        if np.array_equal(new, labels):
+            return labels, it, count
+        labels = new
+    return labels, max_iter, count
+
+
+INITS = ("random", "kmeans++", "sortmeans++")
+READINGS = ("R1", "R2")
+
+
+def initial_partition(X: np.ndarray, k: int, init: str, rng: np.random.Generator,
+                      reading: str = "R2") -> tuple:
+    """The initial labels of LPCA for ``init`` in :data:`INITS` (``reading`` for sortmeans++).
+
+    Returns (labels (N,), info) with info = {"seeds": indices or None, "distances": count,
+    "kmeans_iterations": R2's Lloyd iterations or 0}.
+    """
+    if init not in INITS:
+        raise ValueError(f"init={init!r}: expected one of {list(INITS)}")
+    if reading not in READINGS:
+        raise ValueError(f"sortmeans_reading={reading!r}: expected one of {list(READINGS)}")
+    info = {"seeds": None, "distances": 0, "kmeans_iterations": 0}
+    if init == "random":
+        seeds, info["distances"] = random_seeds(X, k, rng)
+    elif init == "kmeans++":
+        seeds, info["distances"] = kmeans_plusplus(X, k, rng)
+    elif reading == "R1":
+        seeds, info["distances"] = kmeans_plusplus_sorted(X, k, rng)
+    else:
+        seeds, _ = kmeans_plusplus_sorted(X, k, rng)
+        labels, info["kmeans_iterations"], info["distances"] = sort_means(X, seeds)
+        info["seeds"] = seeds
+        return labels, info
+    info["seeds"] = seeds
+    return nearest_center(X, X[seeds]), info

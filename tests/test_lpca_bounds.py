@@ -1,0 +1,135 @@
+"""SortCluster's distance bounds: lower bounds by an independent oracle, kernel == numpy reference."""
+import numpy as np
+import pytest
+
+from pyclrender.compression.bounds import (bound_scan_device, bound_scan_numpy, pair_quantities,
+                                           point_thresholds)
+from pyclrender.compression.distance import distances_to_cluster, error_scale
+from pyclrender.compression.pca import fit_subspaces, members
+from pyclrender.compression.synthetic import make_subspace_data
+
+
+def oracle_distance(x, mean, basis):
+    """Distance to the affine subspace by least squares (numpy's lstsq, not our routine)."""
+    B = basis[np.any(basis != 0, axis=1)].T
+    r = x - mean
+    if B.shape[1] == 0:
+        return float(np.linalg.norm(r))
+    coef = np.linalg.lstsq(B, r, rcond=None)[0]
+    return float(np.linalg.norm(r - B @ coef))
+
+
+def random_model(rng, k, D, m, spread=1.0):
+    means = rng.normal(scale=spread, size=(k, D))
+    comps = np.zeros((k, m, D))
+    for j in range(k):
+        mj = m if j % 3 else max(m - 2, 0)          # some clusters padded with zero rows
+        if mj:
+            comps[j, :mj] = np.linalg.qr(rng.normal(size=(D, mj)))[0].T
+    return means, comps
+
+
+def scan_inputs(X, labels, means, comps):
+    """What classify_sortcluster hands to the scan."""
+    k, m, D = comps.shape
+    gamma = error_scale(D, m)
+    x_sq = np.einsum("ij,ij->i", X, X)
+    d, rho, coef = np.empty(len(X)), np.empty(len(X)), np.empty((len(X), m))
+    for i, idx in enumerate(members(labels, k)):
+        if len(idx):
+            d[idx], rho[idx], coef[idx] = distances_to_cluster(X[idx], x_sq[idx], means[i],
+                                                               comps[i])
+    mu_sq = np.einsum("jd,jd->j", means, means)
+    c32, t1, t2 = point_thresholds(d, rho, coef, x_sq + mu_sq.max(), gamma)
+    return c32, t1, t2, pair_quantities(means, comps, gamma)
+
+
+def fitted_scenario(n, k, D, m, seed):
+    X, truth = make_subspace_data(n, D, k, m, noise=0.2, spread=1.5, random_state=seed)
+    labels = truth["labels"].copy()
+    rng = np.random.default_rng(seed)
+    flip = rng.random(n) < 0.2                       # some vectors start in a wrong cluster
+    labels[flip] = rng.integers(k, size=int(flip.sum()))
+    means, comps, _ = fit_subspaces(X, labels, k, m)
+    return X, labels, means, comps
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bounds_never_exceed_the_true_distance(seed):
+    rng = np.random.default_rng(seed)
+    k, D, m = 6, 9, 3
+    means, comps = random_model(rng, k, D, m)
+    X = rng.normal(size=(300, D)) * rng.choice([0.1, 1.0, 4.0], size=(300, 1))
+    labels = rng.integers(k, size=len(X))
+    pq = pair_quantities(means, comps, error_scale(D, m))
+    kappa = np.empty((k, k))
+    np.put_along_axis(kappa, pq.order.astype(np.int64), pq.kappa_sorted.astype(float), axis=1)
+    for x, i in zip(X, labels):
+        d_true = np.array([oracle_distance(x, means[j], comps[j]) for j in range(k)])
+        rho_i = np.linalg.norm(x - means[i])
+        c = comps[i] @ (x - means[i])
+        p = means[i] + c @ comps[i]
+        for j in range(k):
+            assert kappa[i, j] - rho_i <= d_true[j] + 1e-9                     # B1
+            dp = oracle_distance(p, means[j], comps[j])
+            assert dp - d_true[i] <= d_true[j] + 1e-9                          # B2
+            Cc = pq.C[i, j].astype(float) @ c                                  # closed form
+            q = pq.a[i, j] + 2 * pq.g[i, j].astype(float) @ c + c @ c - Cc @ Cc
+            assert abs(q - dp ** 2) <= 1e-5 * (1 + dp ** 2 + c @ c + pq.dmu[i, j] ** 2)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_pruned_clusters_are_farther_and_pruning_happens(seed):
+    X, labels, means, comps = fitted_scenario(1500, 8, 20, 3, seed)
+    cand = bound_scan_numpy(labels, *scan_inputs(X, labels, means, comps))
+    pruned = np.argwhere(cand == 0)
+    assert len(pruned) > 0.3 * cand.size               # the bounds do something here
+    for r, j in pruned[::7]:
+        assert oracle_distance(X[r], means[j], comps[j]) > \
+            oracle_distance(X[r], means[labels[r]], comps[labels[r]])
+    assert np.all(cand[np.arange(len(X)), labels] == 1)
+
+
+def test_identical_clusters_are_never_pruned():
+    """A tie (two identical subspaces) must stay a candidate so the lowest index can win."""
+    X, labels, means, comps = fitted_scenario(400, 4, 10, 2, 5)
+    means[0], comps[0] = means[3], comps[3]
+    cand = bound_scan_numpy(labels, *scan_inputs(X, labels, means, comps))
+    on3 = labels == 3
+    assert np.all(cand[on3, 0] == 1)
+
+
+def sizes(rt):
+    return (200, 8, 16, 3) if rt.oclgrind else (4000, 16, 48, 6)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_kernel_matches_numpy_reference(rt, seed):
+    n, k, D, m = sizes(rt)
+    X, labels, means, comps = fitted_scenario(n, k, D, m, seed)
+    comps[1, m - 1:] = 0.0                              # a cluster with fewer directions
+    args = scan_inputs(X, labels, means, comps)
+    want = bound_scan_numpy(labels, *args)
+    got = bound_scan_device(rt, labels, *args)
+    assert 0 < want.sum() < want.size
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("local_size", [1, 8])
+def test_kernel_independent_of_batch_and_work_group(rt, local_size):
+    n, k, D, m = sizes(rt)
+    X, labels, means, comps = fitted_scenario(n, k, D, m, 7)
+    c32, t1, t2, pq = scan_inputs(X, labels, means, comps)
+    whole = bound_scan_device(rt, labels, c32, t1, t2, pq, local_size=local_size)
+    h = n // 3
+    parts = [bound_scan_device(rt, labels[s], c32[s], t1[s], t2[s], pq)
+             for s in (slice(0, h), slice(h, n))]
+    np.testing.assert_array_equal(whole, np.concatenate(parts))
+
+
+def test_kernel_empty_batch_is_noop(rt):
+    X, labels, means, comps = fitted_scenario(50, 4, 8, 2, 0)
+    c32, t1, t2, pq = scan_inputs(X, labels, means, comps)
+    e = slice(0, 0)
+    assert bound_scan_device(rt, labels[e], c32[e], t1[e], t2[e], pq).shape == (0, 4)
+    assert bound_scan_numpy(labels[e], c32[e], t1[e], t2[e], pq).shape == (0, 4)
