@@ -77,12 +77,13 @@ def check_rays(orig, dirs, tmin: Limit = 0.0, tmax: Limit = np.inf) -> tuple:
     return orig, dirs, limits[0], limits[1]
 
 
-def hit_disagreements(a: Hits, b: Hits, rtol: float = 1e-4) -> np.ndarray:
-    """Mask of rays where two backends differ: hit or miss, triangle id, or t beyond rtol."""
+def hit_disagreements(a: Hits, b: Hits, rtol: float = 1e-4, atol: float = 0.0) -> np.ndarray:
+    """Mask of rays where two backends differ: hit or miss, triangle id, or t by more than
+    ``rtol * |b.t| + atol`` (atol allows for float32 rounding of distances near 0)."""
     both = a.hit & b.hit
     ta = np.where(both, a.t, 0).astype(np.float64)
     tb = np.where(both, b.t, 0).astype(np.float64)
-    t_off = np.abs(ta - tb) > rtol * np.abs(tb)
+    t_off = np.abs(ta - tb) > rtol * np.abs(tb) + atol
     return (a.hit != b.hit) | (both & ((a.tri != b.tri) | t_off))
 
 
