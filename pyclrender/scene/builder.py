@@ -129,9 +129,10 @@ class SceneBuilder:
             v = apply_points(m, v)
             if n is not None:
                 n = apply_normals(m, n)
-        elif n is not None:
+        elif n is not None:  # rows already unit stay bit-exact, so a saved scene reloads the same
             length = np.linalg.norm(n, axis=1, keepdims=True)
-            n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+            redo = (length > 0) & (np.abs(length - 1) > 1e-6)
+            n = np.divide(n, length, out=n.copy(), where=redo)
         if not np.all(np.isfinite(v)) or np.abs(v).max() > 1e30:
             raise SceneError(f"{label}: vertices: not finite in float32 after the transform")
         v32 = v.astype(np.float32)

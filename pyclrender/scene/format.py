@@ -109,7 +109,7 @@ def _resolve(base: Path, name, where: str) -> Path:
     if not isinstance(name, str) or not name:
         raise SceneError(f"{where}: file must be a path string, got {name!r}")
     p = Path(name)
-    return p if p.is_absolute() else base / p
+    return p if p.is_absolute() else Path(os.path.normpath(base / p))
 
 
 def _shape(b: SceneBuilder, t: dict, i: int, base: Path, where: str) -> None:
@@ -118,7 +118,7 @@ def _shape(b: SceneBuilder, t: dict, i: int, base: Path, where: str) -> None:
                 where)
     if "material" not in t:
         raise SceneError(f"{where}: material: every shape names a material")
-    m = parse_transform(t.get("transform", []), where)
+    m = parse_transform(t["transform"], where) if "transform" in t else None
     name, source = t.get("name", f"{kind}{i}"), where
     if kind == "mesh":
         path = _resolve(base, t.get("file"), where)
