@@ -10,9 +10,10 @@ import sys
 from typing import Optional, Sequence
 
 from ..device import DeviceChoiceError, KernelBuildError, NoOpenCLError
-from . import bench, devices, selfcheck
+from ..scene.errors import SceneError
+from . import bench, devices, render, selfcheck
 
-COMMANDS = (devices, selfcheck, bench)
+COMMANDS = (devices, selfcheck, render, bench)
 
 
 class UsageError(ValueError):
@@ -41,7 +42,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
-    except (NoOpenCLError, DeviceChoiceError, UsageError, FileNotFoundError) as exc:
+    except (NoOpenCLError, DeviceChoiceError, UsageError, SceneError, FileNotFoundError) as exc:
         print(f"pyclrender: error: {exc}", file=sys.stderr)
         return 2
     except KernelBuildError as exc:
