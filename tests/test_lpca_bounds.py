@@ -133,3 +133,39 @@ def test_kernel_empty_batch_is_noop(rt):
     e = slice(0, 0)
     assert bound_scan_device(rt, labels[e], c32[e], t1[e], t2[e], pq).shape == (0, 4)
     assert bound_scan_numpy(labels[e], c32[e], t1[e], t2[e], pq).shape == (0, 4)
+
+
+def tie_scenario(n=400, D=6, seed=11):
+    """Two parallel lines 2 apart and vectors on the mid-plane between them: d_0 = d_1 = 1 and B2
+    is tight (d(p_1, A_0) = 2 d_1). Rotated at random, so rounding is not trivially exact."""
+    rng = np.random.default_rng(seed)
+    Q = np.linalg.qr(rng.normal(size=(D, D)))[0]
+    means = np.zeros((2, D))
+    means[0, 1] = 2.0
+    comps = np.zeros((2, 1, D))
+    comps[:, 0, 0] = 1.0
+    Xl = np.zeros((n, D))
+    Xl[:, 0] = rng.uniform(-5.0, 5.0, size=n)
+    Xl[:, 1] = 1.0
+    return Xl @ Q, means @ Q, comps @ Q
+
+
+def test_exact_ties_survive_the_float32_bounds():
+    X, means, comps = tie_scenario()
+    labels = np.ones(len(X), dtype=np.int64)          # all start in cluster 1
+    cand = bound_scan_numpy(labels, *scan_inputs(X, labels, means, comps))
+    assert np.all(cand[:, 0] == 1)
+
+
+def test_near_ties_give_identical_labels_in_both_strategies(rt):
+    """On the tie scenario the rounded distances disagree in the last bits; both strategies must
+    still agree, settling ties by the exactly rounded distance (lowest index on equality)."""
+    from pyclrender.compression.classify import classify_brute, classify_sortcluster
+    X, means, comps = tie_scenario(n=100 if rt.oclgrind else 400)
+    x_sq = np.einsum("ij,ij->i", X, X)
+    brute, stats_b = classify_brute(X, x_sq, means, comps)
+    for previous in (np.zeros(len(X), dtype=np.int64), np.ones(len(X), dtype=np.int64)):
+        for device in (None, rt):
+            sc, stats_s = classify_sortcluster(X, x_sq, means, comps, previous, device)
+            np.testing.assert_array_equal(sc, brute)
+    assert stats_b.canonical > 0 and stats_s.canonical > 0
