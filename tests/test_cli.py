@@ -44,3 +44,37 @@ def test_bad_values_exit_2(capsys):
     assert main(["selfcheck", "--device", "no-such-device"]) == 2
     assert "matches no device" in capsys.readouterr().err
     assert main(["bench", "kernels", "-n", "0"]) == 2
+
+
+def test_render_writes_exr_and_png(tmp_path, capsys):
+    from pyclrender.imageio import read_exr
+    out = tmp_path / "c.exr"
+    assert main(["render", "cornell-glossy", "--spp", "2", "--width", "16", "--device", "pocl",
+                 "-o", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["spp"] == 2 and summary["resolution"] == [16, 16] and summary["rays"] > 0
+    layers, meta = read_exr(out)
+    assert {"beauty", "direct", "indirect", "glossy_indirect", "normal", "depth"} <= set(layers)
+    assert layers["beauty"].shape == (16, 16, 3) and meta["spp"] == "2"
+    assert (tmp_path / "c.png").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.exr", "c.png"]  # no temporaries
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["render", "no-such-scene", "-o", "x.exr"], "not a built-in scene"),
+    (["render", "missing.xml", "-o", "x.exr"], "not found"),
+    (["render", "cornell-glossy", "--spp", "0", "-o", "x.exr"], "--spp"),
+    (["render", "cornell-glossy", "-o", "x.png"], ".exr"),
+])
+def test_render_bad_input_exits_2(argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_render_writes_csv(tmp_path, capsys):
+    assert main(["bench", "render", "--size", "8", "--spp", "1", "--repeats", "1", "--device",
+                 "pocl", "--out", str(tmp_path)]) == 0
+    lines = (tmp_path / "render.csv").read_text().splitlines()
+    assert lines[0].startswith("scene,width,height") and len(lines) == 4

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from ..device import get_runtime
 
@@ -10,6 +11,7 @@ def register(sub, add_device_option) -> None:
     p = sub.add_parser("bench", help="benchmarks: samples or rays per second, medians of runs")
     bsub = p.add_subparsers(dest="bench", metavar="WHAT")
     bsub.required = True
+
     k = bsub.add_parser("kernels", help="samples/s of the RNG, GGX sampling and SH evaluation")
     add_device_option(k)
     k.add_argument("-n", type=int, default=1 << 20, help="items per launch (default 2^20)")
@@ -17,12 +19,65 @@ def register(sub, add_device_option) -> None:
     k.add_argument("--json", action="store_true")
     k.set_defaults(run=run_kernels)
 
+    r = bsub.add_parser("render", help="path-tracer samples/s on each built-in scene")
+    add_device_option(r)
+    r.add_argument("--size", type=int, default=128, help="image width and height (default 128)")
+    r.add_argument("--spp", type=int, default=16, help="samples per pixel a run (default 16)")
+    r.add_argument("--repeats", type=int, default=3)
+    r.add_argument("--out", metavar="DIR", help="write DIR/render.csv")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(run=run_render)
+
+    y = bsub.add_parser("rays", help="rays/s of our BVH traversal and of Embree on the horse mesh")
+    add_device_option(y)
+    y.add_argument("--mesh", help="mesh file (default: ../shared/data/meshes/horse.ply)")
+    y.add_argument("--rays", type=int, default=1 << 20, help="rays a query (default 2^20)")
+    y.add_argument("--repeats", type=int, default=5)
+    y.add_argument("--out", metavar="DIR", help="write DIR/rays.csv")
+    y.add_argument("--json", action="store_true")
+    y.set_defaults(run=run_rays)
+
+
+def shared_data(*parts: str):
+    """A file of ../shared/data beside the project root: from the working directory, else from
+    the source tree of an editable install; None when neither has it."""
+    here = Path(__file__).resolve().parents[2]
+    for root in (Path.cwd(), here):
+        path = root.joinpath("..", "shared", "data", *parts)
+        if path.is_file():
+            return path
+    return None
+
+
+def default_mesh():
+    return shared_data("meshes", "horse.ply")
+
+
+def _positive(**values) -> None:
+    from . import UsageError
+    for name, v in values.items():
+        if v < 1:
+            raise UsageError(f"--{name} must be >= 1, got {v}")
+
+
+def _report(rows, columns, args, name: str, title: str) -> int:
+    from ..benchmarks.csvout import ensure_dir, format_table, write_csv
+    if args.out:
+        path = Path(ensure_dir(args.out)) / f"{name}.csv"
+        write_csv(path, rows, columns)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(title)
+        print(format_table(rows, columns), end="")
+        if args.out:
+            print(f"wrote {path}")
+    return 0
+
 
 def run_kernels(args) -> int:
     from ..benchmarks.kernels import run_kernel_benches
-    from . import UsageError
-    if args.n < 1 or args.repeats < 1:
-        raise UsageError(f"-n and --repeats must be >= 1 (got -n {args.n}, --repeats {args.repeats})")
+    _positive(n=args.n, repeats=args.repeats)
     rt = get_runtime(args.device)
     try:
         n = min(args.n, 4096) if rt.oclgrind else args.n
@@ -37,3 +92,34 @@ def run_kernels(args) -> int:
     for r in rows:
         print(f"  {r['kernel']:<34} {r['median_s'] * 1e3:>8.2f}ms {r['samples_per_s']:>14,.0f}")
     return 0
+
+
+def run_render(args) -> int:
+    from ..benchmarks.render import COLUMNS, bench_render
+    _positive(size=args.size, spp=args.spp, repeats=args.repeats)
+    rt = get_runtime(args.device)
+    try:
+        rows = bench_render(rt, args.size, args.spp, args.repeats)
+    finally:
+        rt.close()
+    return _report(rows, COLUMNS, args, "render",
+                   f"bench render on {rt.name}: {args.size}x{args.size}, {args.spp} spp, "
+                   f"median of {args.repeats}")
+
+
+def run_rays(args) -> int:
+    from ..accel.raybench import COLUMNS, bench_rays
+    from . import UsageError
+    _positive(rays=args.rays, repeats=args.repeats)
+    mesh = Path(args.mesh) if args.mesh else default_mesh()
+    if mesh is None or not mesh.is_file():
+        raise UsageError(f"mesh {mesh or 'horse.ply'} not found: pass --mesh FILE "
+                         "(the default is ../shared/data/meshes/horse.ply from the project root)")
+    rt = get_runtime(args.device)
+    try:
+        rows = bench_rays(rt, mesh, args.rays, args.repeats)
+    finally:
+        rt.close()
+    return _report(rows, COLUMNS, args, "rays",
+                   f"bench rays on {rt.name} vs Embree: {mesh.name}, {args.rays:,} rays a query, "
+                   f"median of {args.repeats}")
