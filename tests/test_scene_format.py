@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pyclrender.scene import (SceneError, environment_light, list_builtin_scenes, load_scene,
-                              save_scene, scene_from_dict, spot_light)
+from pyclrender.scene import (SceneError, list_builtin_scenes, load_scene, save_scene,
+                              scene_from_dict, spot_light)
 from pyclrender.scene.format import scene_to_toml
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "scene-format.md"

@@ -1,4 +1,4 @@
-"""Scene model: materials, emitters, camera, transforms, procedural shapes and the builder's checks."""
+"""Scene model: materials, emitters, camera, transforms, procedural shapes, the builder's checks."""
 import warnings
 
 import numpy as np
@@ -92,7 +92,8 @@ def test_lathe_volume_is_the_inscribed_prism():
 
 def test_sphere_and_cube_volumes():
     v, f, n = shapes.sphere((1, 2, 3), 2.0, 3)
-    assert np.allclose(np.linalg.norm(v - (1, 2, 3), axis=1), 2) and np.allclose(n * 2, v - (1, 2, 3))
+    assert np.allclose(np.linalg.norm(v - (1, 2, 3), axis=1), 2)
+    assert np.allclose(n * 2, v - (1, 2, 3))
     assert signed_volume(v, f) == pytest.approx(4 / 3 * np.pi * 8, rel=0.02)
     v, f, _ = shapes.cube()
     assert signed_volume(v, f) == pytest.approx(8.0)
@@ -134,7 +135,8 @@ def test_builder_rejects_bad_input():
     bad[2, 1] = np.nan
     with pytest.raises(SceneError) as err:
         b.add_mesh("x", bad, f, "white", source="bad.ply")
-    assert "bad.ply" in str(err.value) and "vertices" in str(err.value) and "vertex 2" in str(err.value)
+    for word in ("bad.ply", "vertices", "vertex 2", "NaN"):
+        assert word in str(err.value)
     with pytest.raises(SceneError, match="out of range"):
         b.add_mesh("x", v, f + 2, "white")
     with pytest.raises(SceneError, match="material 'white' is defined twice"):

@@ -20,6 +20,8 @@ IDENTITY16 = tuple(float(x) for x in np.eye(4).reshape(-1))
 
 
 def _triple(value, what: str, nonnegative: bool = False) -> tuple:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
     a = np.asarray(value, dtype=np.float64).reshape(-1)
     if a.size == 1:
         a = np.repeat(a, 3)

@@ -82,7 +82,7 @@ class Material:
                 return core.ward(self.specular, self.alpha, kd=self.diffuse)
             return core.ggx(self.specular, self.alpha, fresnel=self.fresnel, kd=self.diffuse)
         except ValueError as exc:
-            raise SceneError(f"material {self.name!r} ({self.lobe}): {exc}") from None
+            raise SceneError(f"material {self.name!r} ({self.kind}): {exc}") from None
 
 
 def material_table(materials) -> np.ndarray:

@@ -5,8 +5,8 @@ shapes ``obj``, ``ply``, ``rectangle``, ``cube``, ``sphere`` (tessellated); bsdf
 ``roughconductor`` (as GGX), ``twosided`` (unwrapped: our surfaces are two-sided anyway),
 ``roughplastic`` (as the nearest layered material: a diffuse base scaled by 1 - F0 under a GGX
 lobe of constant reflectance F0, from the index of refraction: core.material refuses a diffuse
-base under Schlick's Fresnel, which would not conserve energy at grazing angles); emitters ``area``, ``point``, ``spot``, ``envmap``,
-``constant``; sensor ``perspective`` with an ``hdrfilm``; ``<default>`` and ``$name``;
+base under Schlick's Fresnel, which would not conserve energy at grazing angles); emitters
+``area``, ``point``, ``spot``, ``envmap``, ``constant``; sensor ``perspective`` with an ``hdrfilm``; ``<default>`` and ``$name``;
 ``<ref id>``. ``integrator``, ``sampler`` and ``rfilter`` do not describe the scene and are
 skipped. Defaults follow the Mitsuba 3 plugin reference.
 """
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import shapes, transforms
+from . import shapes
 from .builder import SceneBuilder
 from .camera import Camera
-from .emitters import Emitter, environment_light
+from .emitters import Emitter, area_light, environment_light
 from .errors import SceneError
 from .materials import Material, ggx, lambert
 from .meshes import load_mesh_file
@@ -77,7 +77,20 @@ class _Loader:
         raise SceneError(f"{self.src}:{node.line}: unsupported element {desc}>" + context)
 
     # --- bsdfs ------------------------------------------------------------------------------
+    def located(self, node: Node, make):
+        """``make()``, with a SceneError that lacks a place prefixed by ``node``'s line."""
+        try:
+            return make()
+        except SceneError as exc:
+            if str(exc).startswith(self.src):
+                raise
+            desc = f"<{node.tag} type=\"{node.get('type')}\">"
+            raise SceneError(f"{self.src}:{node.line}: {desc}: {exc}") from None
+
     def bsdf(self, node: Node) -> Material:
+        return self.located(node, lambda: self._bsdf(node))
+
+    def _bsdf(self, node: Node) -> Material:
         kind = node.get("type")
         name = node.get("id") or f"bsdf-line{node.line}"
         if kind == "twosided":
@@ -193,7 +206,8 @@ class _Loader:
             elif c.tag == "emitter" and c.get("type") == "area" and emission is None:
                 q = _Plugin(c, self, {"radiance": _COLOR})
                 self.no_objects(q)
-                emission = self.rgb(q, "radiance", 1.0)
+                emission = self.located(c, lambda: area_light(self.rgb(q, "radiance", 1.0))
+                                        ).radiance
             else:
                 self.unsupported(c, f" inside <shape type=\"{kind}\">")
         if material is None:  # Mitsuba's default bsdf: diffuse of reflectance 0.5
@@ -291,11 +305,11 @@ class _Loader:
                 self.bsdfs[m.name] = m
                 self.b.add_material(m)
             elif c.tag == "shape":
-                self.shape(c)
+                self.located(c, lambda: self.shape(c))
             elif c.tag == "emitter":
-                self.emitter(c)
+                self.located(c, lambda: self.emitter(c))
             elif c.tag == "sensor":
-                self.sensor(c)
+                self.located(c, lambda: self.sensor(c))
             else:
                 self.unsupported(c)
         return self.b.build()
@@ -307,12 +321,14 @@ def vertical_fov(fov: float, axis: str, width: int, height: int, where: str) -> 
         axis = "x" if width < height else "y"
     elif axis == "larger":
         axis = "x" if width > height else "y"
+    if axis == "y":
+        return float(fov)
     t = np.tan(np.radians(fov) / 2)
     if axis == "x":
         t *= height / width
     elif axis == "diagonal":
         t *= height / np.hypot(width, height)
-    elif axis != "y":
+    else:
         raise SceneError(f"{where}: fov_axis {axis!r} is unknown (x, y, diagonal, smaller, "
                          f"larger)")
     return float(np.degrees(2 * np.arctan(t)))

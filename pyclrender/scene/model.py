@@ -13,8 +13,7 @@ from typing import Optional
 import numpy as np
 
 from .camera import Camera
-from .emitters import Emitter
-from .materials import Material, material_table
+from .materials import material_table
 
 
 @dataclass(frozen=True)
@@ -132,7 +131,8 @@ class Scene:
         return {"name": self.name, "triangles": int(self.n_triangles),
                 "vertices": int(len(self.vertices)), "shapes": len(self.shapes),
                 "materials": len(self.materials), "emitters": len(self.emitters),
-                "emitter_kinds": kinds, "emissive_triangles": int((self.triangle_emitter >= 0).sum()),
+                "emitter_kinds": kinds,
+                "emissive_triangles": int((self.triangle_emitter >= 0).sum()),
                 "inverted_shapes": [s.name for s in self.shapes if s.inverted],
                 "resolution": [self.camera.width, self.camera.height]}
 

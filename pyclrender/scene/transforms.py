@@ -51,7 +51,7 @@ def rotate(axis: Sequence[float], angle_deg: float) -> np.ndarray:
 
 
 def look_at(origin: Sequence[float], target: Sequence[float], up: Sequence[float]) -> np.ndarray:
-    """Frame at ``origin`` whose +z points at ``target`` and whose +y leans to ``up`` (Mitsuba's)."""
+    """Frame at ``origin`` whose +z points at ``target``, +y leaning to ``up`` (Mitsuba's)."""
     o, t, u = _vec3(origin, "origin"), _vec3(target, "target"), _vec3(up, "up")
     d = t - o
     if np.linalg.norm(d) == 0:
