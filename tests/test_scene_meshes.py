@@ -25,7 +25,7 @@ def test_formats_load_with_transform(tmp_path, ext):
     box.export(path)
     v, f, _ = load_mesh_file(path)
     assert len(f) == 12
-    scene = _scene({"type": "mesh", "file": f"box.{ext}",
+    scene = _scene({"type": ext, "file": f"box.{ext}",
                     "transform": [{"scale": 2}, {"translate": [10, 0, 0]}]}, tmp_path)
     lo, hi = scene.bounds()
     assert np.allclose(lo, [9, -2, -3]) and np.allclose(hi, [11, 2, 3])
@@ -47,6 +47,8 @@ def test_missing_and_unreadable_files(tmp_path):
     (tmp_path / "junk.ply").write_bytes(b"ply\nformat nonsense\n\x00\x01garbage")
     with pytest.raises(SceneError, match=r"junk\.ply: unreadable mesh"):
         _scene({"type": "mesh", "file": "junk.ply"}, tmp_path)
+    with pytest.raises(SceneError, match="type 'obj' but the file is 'junk.ply'"):
+        _scene({"type": "obj", "file": "junk.ply"}, tmp_path)
     (tmp_path / "mesh.xyz").write_text("1 2 3\n")
     with pytest.raises(SceneError, match="unsupported mesh format 'xyz'"):
         _scene({"type": "mesh", "file": "mesh.xyz"}, tmp_path)

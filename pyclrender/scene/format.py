@@ -30,6 +30,8 @@ _MATERIAL_KEYS = {"lambert": {"albedo"}, "phong": {"specular", "exponent", "diff
 _SHAPE_KEYS = {"mesh": {"file", "face_normals"}, "rectangle": set(), "cube": set(),
                "sphere": {"center", "radius", "subdivisions"},
                "triangles": {"vertices", "triangles", "normals"}}
+_MESH_ALIASES = ("obj", "ply", "stl", "glb", "gltf")  # type = "ply" reads like Mitsuba's
+_SHAPE_KEYS.update({a: _SHAPE_KEYS["mesh"] for a in _MESH_ALIASES})
 _EMITTER_KEYS = {"point": {"position", "intensity"},
                  "spot": {"position", "target", "direction", "intensity", "cutoff_angle",
                           "beam_width"},
@@ -120,8 +122,10 @@ def _shape(b: SceneBuilder, t: dict, i: int, base: Path, where: str) -> None:
         raise SceneError(f"{where}: material: every shape names a material")
     m = parse_transform(t["transform"], where) if "transform" in t else None
     name, source = t.get("name", f"{kind}{i}"), where
-    if kind == "mesh":
+    if kind == "mesh" or kind in _MESH_ALIASES:
         path = _resolve(base, t.get("file"), where)
+        if kind != "mesh" and path.suffix.lower() != "." + kind:
+            raise SceneError(f"{where}: file: type {kind!r} but the file is {path.name!r}")
         v, f, n = load_mesh_file(path, face_normals=bool(t.get("face_normals", False)))
         source, name = str(path), t.get("name", path.stem)
     elif kind == "triangles":

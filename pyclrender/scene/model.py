@@ -47,7 +47,7 @@ class ShapeInfo:
         return slice(self.vertex_start, self.vertex_start + self.vertex_count)
 
 
-@dataclass
+@dataclass(eq=False)  # arrays do not compare to one bool; compare fields explicitly
 class Scene:
     """A renderable scene. Build one with :class:`SceneBuilder` or :func:`load_scene`.
 
