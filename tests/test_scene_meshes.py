@@ -91,3 +91,11 @@ material = "m"
     horse = scene.shapes[0]
     assert horse.inverted and horse.signed_volume < 0
     assert scene.n_triangles == 96966 and np.isfinite(scene.vertices).all()
+
+
+@pytest.mark.skipif(not (MESHES / "stanford-bunny.obj").is_file(),
+                    reason="shared mesh data (../shared/data/meshes) is absent")
+def test_open_bunny_has_no_volume(tmp_path):
+    scene = _scene({"type": "obj", "file": str((MESHES / "stanford-bunny.obj").resolve())},
+                   tmp_path)
+    assert np.isnan(scene.shapes[0].signed_volume) and not scene.shapes[0].inverted  # has holes

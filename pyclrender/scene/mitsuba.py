@@ -269,7 +269,7 @@ class _Loader:
             self.unsupported(node)
         p = _Plugin(node, self, {"fov": ("float",), "fov_axis": ("string",),
                                  "to_world": _MATRIX, "near_clip": ("float",),
-                                 "far_clip": ("float",)})
+                                 "far_clip": ("float",), "focus_distance": ("float",)})
         width, height = 768, 576  # hdrfilm's defaults
         for c in p.objects:
             if c.tag == "film" and c.get("type") == "hdrfilm":
