@@ -27,24 +27,47 @@ typedef struct {
     float u, v;     /* barycentrics: p = (1 - u - v) v0 + u v1 + v v2 */
 } bvh_hit_t;
 
-/* Slab test against a node's box, given the ray's reciprocal direction. A zero direction component
- * gives an infinite reciprocal; an origin exactly on that slab's plane then gives 0 * inf = NaN,
- * which is read as "this slab does not restrict the ray" (the ray lies in the closed slab). The
- * exit distance is widened by 1 + 2 gamma(3) plus the reciprocal's rounding, after Ize 2013
- * ("Robust BVH ray traversal") and pbrt-v3 section 3.9.2, so rounding never culls a true hit.
+/* A ray prepared for slab tests: origin, reciprocal direction (+-INFINITY for +-0 components)
+ * and, per axis, whether the reciprocal is negative (so the box's far plane is entered first). */
+typedef struct {
+    float3 o, inv_d;
+    int3 neg;
+} bvh_ray_t;
+
+inline bvh_ray_t bvh_ray(float3 o, float3 d)
+{
+    bvh_ray_t r;
+    r.o = o;
+    r.inv_d = (float3)(1.0f / d.x, 1.0f / d.y, 1.0f / d.z);
+    r.neg = (int3)(r.inv_d.x < 0.0f, r.inv_d.y < 0.0f, r.inv_d.z < 0.0f);
+    return r;
+}
+
+/* Slab test of a node's box after Williams et al. 2005 ("An efficient and robust ray-box
+ * intersection algorithm"): near and far planes picked by the direction's sign, distances
+ * folded in with comparisons. A zero direction component makes the reciprocal infinite; an
+ * origin exactly on that slab's plane then gives 0 * inf = NaN, which fails every comparison and
+ * so leaves the interval unrestricted (the ray lies in the closed slab, as it should). The exit
+ * distance is widened by 1 + 2 gamma(3) plus the reciprocal's rounding (Ize 2013, "Robust BVH ray
+ * traversal"; pbrt-v3 section 3.9.2) so that rounding never culls a true hit.
  * Returns the entry distance, or INFINITY when the box is missed within [tmin, tmax]. */
-inline float bvh_box_entry(__global const bvh_node_t *node, float3 o, float3 inv_d,
+inline float bvh_box_entry(__global const bvh_node_t *node, const bvh_ray_t *r,
                            float tmin, float tmax)
 {
-    float3 lo = (float3)(node->bmin[0], node->bmin[1], node->bmin[2]);
-    float3 hi = (float3)(node->bmax[0], node->bmax[1], node->bmax[2]);
-    float3 t0 = (lo - o) * inv_d, t1 = (hi - o) * inv_d;
-    int3 nan0 = isnan(t0), nan1 = isnan(t1);
-    float3 near = fmin(select(t0, (float3)(-INFINITY), nan0), select(t1, (float3)(-INFINITY), nan1));
-    float3 far = fmax(select(t0, (float3)(INFINITY), nan0), select(t1, (float3)(INFINITY), nan1));
-    float enter = fmax(fmax(near.x, near.y), fmax(near.z, tmin));
-    float leave = fmin(fmin(far.x, far.y), far.z) * 1.000001f;
-    leave = fmin(leave, tmax);
+    const float widen = 1.000001f;
+    float enter = tmin, leave = tmax, t;
+    t = ((r->neg.x ? node->bmax[0] : node->bmin[0]) - r->o.x) * r->inv_d.x;
+    enter = t > enter ? t : enter;
+    t = ((r->neg.y ? node->bmax[1] : node->bmin[1]) - r->o.y) * r->inv_d.y;
+    enter = t > enter ? t : enter;
+    t = ((r->neg.z ? node->bmax[2] : node->bmin[2]) - r->o.z) * r->inv_d.z;
+    enter = t > enter ? t : enter;
+    t = ((r->neg.x ? node->bmin[0] : node->bmax[0]) - r->o.x) * r->inv_d.x * widen;
+    leave = t < leave ? t : leave;
+    t = ((r->neg.y ? node->bmin[1] : node->bmax[1]) - r->o.y) * r->inv_d.y * widen;
+    leave = t < leave ? t : leave;
+    t = ((r->neg.z ? node->bmin[2] : node->bmax[2]) - r->o.z) * r->inv_d.z * widen;
+    leave = t < leave ? t : leave;
     return enter <= leave ? enter : INFINITY;
 }
 
@@ -72,23 +95,18 @@ inline int bvh_triangle(__global const float *tri_verts, int prim, float3 o, flo
     return 1;
 }
 
-inline float3 bvh_inverse(float3 d)
-{
-    return (float3)(1.0f / d.x, 1.0f / d.y, 1.0f / d.z);   /* +-INFINITY for +-0 components */
-}
-
 /* Closest hit of the ray o + t d with t in (tmin, tmax); front-to-back, stack based. Each pushed
  * node keeps its entry distance so that a pop beyond the closest hit so far is skipped. */
 inline bvh_hit_t bvh_closest_hit(__global const bvh_node_t *nodes, __global const float *tri_verts,
                                  float3 o, float3 d, float tmin, float tmax)
 {
     bvh_hit_t hit = {INFINITY, -1, 0.0f, 0.0f};
-    float3 inv_d = bvh_inverse(d);
+    bvh_ray_t r = bvh_ray(o, d);
     int stack[BVH_STACK_SIZE];
     float entry[BVH_STACK_SIZE];
     int sp = 0;
     int node = 0;
-    if (bvh_box_entry(nodes, o, inv_d, tmin, tmax) == INFINITY) return hit;
+    if (bvh_box_entry(nodes, &r, tmin, tmax) == INFINITY) return hit;
     for (;;) {
         __global const bvh_node_t *n = nodes + node;
         if (n->count > 0) {
@@ -101,8 +119,8 @@ inline bvh_hit_t bvh_closest_hit(__global const bvh_node_t *nodes, __global cons
             }
         } else {
             int a = node + 1, b = n->offset;
-            float ta = bvh_box_entry(nodes + a, o, inv_d, tmin, tmax);
-            float tb = bvh_box_entry(nodes + b, o, inv_d, tmin, tmax);
+            float ta = bvh_box_entry(nodes + a, &r, tmin, tmax);
+            float tb = bvh_box_entry(nodes + b, &r, tmin, tmax);
             if (tb < ta) { int s = a; a = b; b = s; float tt = ta; ta = tb; tb = tt; }
             if (ta != INFINITY) {
                 if (tb != INFINITY) { stack[sp] = b; entry[sp] = tb; ++sp; }  /* farther waits */
@@ -123,11 +141,11 @@ inline bvh_hit_t bvh_closest_hit(__global const bvh_node_t *nodes, __global cons
 inline int bvh_any_hit(__global const bvh_node_t *nodes, __global const float *tri_verts,
                        float3 o, float3 d, float tmin, float tmax)
 {
-    float3 inv_d = bvh_inverse(d);
+    bvh_ray_t r = bvh_ray(o, d);
     int stack[BVH_STACK_SIZE];
     int sp = 0;
     int node = 0;
-    if (bvh_box_entry(nodes, o, inv_d, tmin, tmax) == INFINITY) return 0;
+    if (bvh_box_entry(nodes, &r, tmin, tmax) == INFINITY) return 0;
     for (;;) {
         __global const bvh_node_t *n = nodes + node;
         if (n->count > 0) {
@@ -137,8 +155,8 @@ inline int bvh_any_hit(__global const bvh_node_t *nodes, __global const float *t
             }
         } else {
             int a = node + 1, b = n->offset;
-            float ta = bvh_box_entry(nodes + a, o, inv_d, tmin, tmax);
-            float tb = bvh_box_entry(nodes + b, o, inv_d, tmin, tmax);
+            float ta = bvh_box_entry(nodes + a, &r, tmin, tmax);
+            float tb = bvh_box_entry(nodes + b, &r, tmin, tmax);
             if (ta != INFINITY) {
                 if (tb != INFINITY) stack[sp++] = b;
                 node = a;

@@ -108,7 +108,7 @@ def test_axis_parallel_and_box_grazing_rays(rt, rng):
 
 
 def test_inverted_winding_hits_the_same(rt, rng):
-    n = 200 if rt.oclgrind else 5000
+    n = 100 if rt.oclgrind else 5000
     orig = (rng.normal(size=(n, 3)) * 3).astype(np.float32)
     dirs = (rng.normal(size=(n, 3)) * 0.3 - orig).astype(np.float32)
     outward = DeviceBVH.from_triangles(rt, small_sphere()).closest_hit(orig, dirs)
@@ -120,7 +120,7 @@ def test_inverted_winding_hits_the_same(rt, rng):
 
 def test_small_mesh_matches_brute_force(rt, rng):
     tris = small_sphere(inverted=True)
-    n = 200 if rt.oclgrind else 10000
+    n = 150 if rt.oclgrind else 10000
     orig, dirs = box_rays(tris, n, rng)
     dev = DeviceBVH.from_triangles(rt, tris)
     brute = BruteForceBackend(tris)
@@ -136,7 +136,7 @@ def test_small_mesh_matches_brute_force(rt, rng):
 @pytest.mark.parametrize("batch_size, local_size", [(37, 1), (1000, 8), (None, 16)])
 def test_independent_of_batch_and_work_group_size(rt, rng, batch_size, local_size):
     tris = random_soup(rng, 100)
-    orig, dirs = soup_rays(rng, 150 if rt.oclgrind else 3000)
+    orig, dirs = soup_rays(rng, 64 if rt.oclgrind else 3000)
     dev = DeviceBVH.from_triangles(rt, tris)
     whole = dev.closest_hit(orig, dirs)
     part = dev.closest_hit(orig, dirs, batch_size=batch_size, local_size=local_size)

@@ -23,6 +23,18 @@ _BYTES_PER_RAY = 12 + 12 + 4 + 4 + 4 + 4 + 8
 _LARGEST_PER_RAY = 12
 
 
+# Work-group size when the caller names none: on PoCL the driver's own choice measured 1.5-2x
+# slower on the horse; 64 suits GPUs too. Results do not depend on it.
+DEFAULT_LOCAL_SIZE = 64
+
+
+def _local_size(rt: Runtime, knl, requested: Optional[int]) -> Optional[tuple]:
+    if requested is None:
+        limit = knl.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, rt.device)
+        requested = min(DEFAULT_LOCAL_SIZE, int(limit))
+    return local_size_for(rt, knl, requested)
+
+
 def max_batch_rays(rt: Runtime) -> int:
     """Rays per launch that the device's allocation limit and a quarter of its memory allow."""
     by_alloc = int(rt.device.max_mem_alloc_size) // _LARGEST_PER_RAY
@@ -86,7 +98,7 @@ class DeviceBVH:
         if n == 0 or self.nodes is None:
             return out
         knl = self.rt.kernel("traverse.cl", "trace_closest")
-        ls = local_size_for(self.rt, knl, local_size)
+        ls = _local_size(self.rt, knl, local_size)
         uv = np.empty((n, 2), np.float32)
         mf = cl.mem_flags
         q = self.rt.queue
@@ -112,7 +124,7 @@ class DeviceBVH:
         if n == 0 or self.nodes is None:
             return occluded.astype(bool)
         knl = self.rt.kernel("traverse.cl", "trace_any")
-        ls = local_size_for(self.rt, knl, local_size)
+        ls = _local_size(self.rt, knl, local_size)
         q = self.rt.queue
         for sl, (d_o, d_d, d_lo, d_hi), stride in self._batches(orig, dirs, tmin, tmax, batch_size):
             m = sl.stop - sl.start
