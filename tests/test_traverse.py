@@ -107,6 +107,27 @@ def test_axis_parallel_and_box_grazing_rays(rt, rng):
     np.testing.assert_array_equal(dev.any_hit(orig, dirs), want.hit)
 
 
+@pytest.mark.parametrize("perm", [(0, 1, 2), (1, 2, 0), (2, 0, 1)])
+@pytest.mark.parametrize("face", ["min", "max"])
+@pytest.mark.parametrize("zero", [0.0, -0.0])
+def test_ray_in_box_face_plane_hits_edge_in_that_face(rt, perm, face, zero):
+    # The triangle's edge from (c, 0, 0) to (c, 1, 1) lies in its box's face x = c; a ray in that
+    # plane (direction x component +-0, so 0 * inf = NaN in the slab test) crosses the edge at
+    # t = 1.5, every step exact in float32. A slab test that lets NaN cull the box misses it.
+    c, other = (0.0, 1.0) if face == "min" else (1.0, 0.0)
+    tri = np.array([[c, 0, 0], [other, 0, 0], [c, 1, 1]], np.float32)
+    far = random_soup(np.random.default_rng(5), 7) + np.float32([5, 0, 0])
+    tris = np.concatenate([tri[None], far])[:, :, perm]
+    orig = np.array([[c, 0.5, -1.0], [c, 0.5, 2.0]], np.float32)[:, perm]
+    dirs = np.array([[zero, zero, 1.0], [zero, -zero, -1.0]], np.float32)[:, perm]
+    dev = DeviceBVH.from_triangles(rt, tris, leaf_size=1)
+    hits = dev.closest_hit(orig, dirs)
+    np.testing.assert_array_equal(hits.tri, [0, 0])
+    np.testing.assert_array_equal(hits.t, [1.5, 1.5])
+    np.testing.assert_array_equal(dev.any_hit(orig, dirs), [True, True])
+    np.testing.assert_array_equal(BruteForceBackend(tris).closest_hit(orig, dirs).tri, [0, 0])
+
+
 def test_inverted_winding_hits_the_same(rt, rng):
     n = 100 if rt.oclgrind else 5000
     orig = (rng.normal(size=(n, 3)) * 3).astype(np.float32)
