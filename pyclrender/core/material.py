@@ -147,11 +147,23 @@ def ggx(reflectance: Color, alpha: float, fresnel: str = "none", kd: Color = 0.0
 
 
 def material_table(materials: Iterable) -> np.ndarray:
-    """A contiguous MATERIAL_DTYPE array from records (or an existing table), checked."""
-    table = np.ascontiguousarray(np.array(list(materials) if not isinstance(materials, np.ndarray)
-                                          else materials, dtype=MATERIAL_DTYPE).reshape(-1))
+    """A contiguous 1-d MATERIAL_DTYPE array from records (or an existing table), checked.
+
+    Other arrays are refused rather than cast: numpy would silently spread a float into every
+    field of a structured record."""
+    if isinstance(materials, np.void):
+        materials = [materials]
+    if isinstance(materials, np.ndarray):
+        table = materials.reshape(-1)
+    else:
+        records = list(materials)
+        for i, r in enumerate(records):
+            if getattr(r, "dtype", None) != MATERIAL_DTYPE:
+                raise ValueError(f"materials[{i}] must be a MATERIAL_DTYPE record (from lambert, "
+                                 f"phong, ward or ggx), got {type(r).__name__}")
+        table = np.array(records, dtype=MATERIAL_DTYPE).reshape(-1)
     check_material_table(table)
-    return table
+    return np.ascontiguousarray(table)
 
 
 def check_material_table(table: np.ndarray) -> None:
