@@ -117,15 +117,25 @@ def _half_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0]
 
 
-def _best_splits(c, tlo, thi, seg, n_seg, n_bins):
-    """Best SAH (axis, bin split) per segment; split = 0 where no binned split exists.
+def _group_bounds(key, lo, hi, n_groups, presorted=False):
+    """Per-group min of lo and max of hi, (n_groups, 3); empty groups get +inf / -inf.
 
-    Returns axis (n_seg,), split (n_seg,) and each triangle's bin along every axis (m, 3).
+    Sorting and reduceat is several times faster than ``np.minimum.at`` on these sizes."""
+    order = None if presorted else np.argsort(key, kind="stable")
+    k = key if presorted else key[order]
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    gmin = np.full((n_groups, lo.shape[1]), np.inf, dtype=lo.dtype)
+    gmax = np.full((n_groups, hi.shape[1]), -np.inf, dtype=hi.dtype)
+    gmin[k[starts]] = np.minimum.reduceat(lo if presorted else lo[order], starts, axis=0)
+    gmax[k[starts]] = np.maximum.reduceat(hi if presorted else hi[order], starts, axis=0)
+    return gmin, gmax
+
+
+def _best_splits(c, tlo, thi, seg, n_seg, n_bins):
+    """Best SAH (axis, bin split) per segment (seg must be sorted); split = 0 where no binned
+    split exists. Returns axis (n_seg,), split (n_seg,) and each triangle's bins (m, 3).
     """
-    cmin = np.full((n_seg, 3), np.inf)
-    cmax = np.full((n_seg, 3), -np.inf)
-    np.minimum.at(cmin, seg, c)
-    np.maximum.at(cmax, seg, c)
+    cmin, cmax = _group_bounds(seg, c, c, n_seg, presorted=True)
     extent = cmax - cmin
     scale = np.where(extent > 0, n_bins / np.where(extent > 0, extent, 1.0), 0.0)
     bins = np.clip(((c - cmin[seg]) * scale[seg]).astype(np.int64), 0, n_bins - 1)
@@ -133,10 +143,7 @@ def _best_splits(c, tlo, thi, seg, n_seg, n_bins):
     for a in range(3):
         key = seg * n_bins + bins[:, a]
         count = np.bincount(key, minlength=n_seg * n_bins).reshape(n_seg, n_bins)
-        blo = np.full((n_seg * n_bins, 3), np.inf)
-        bhi = np.full((n_seg * n_bins, 3), -np.inf)
-        np.minimum.at(blo, key, tlo)
-        np.maximum.at(bhi, key, thi)
+        blo, bhi = _group_bounds(key, tlo, thi, n_seg * n_bins)
         blo, bhi = blo.reshape(n_seg, n_bins, 3), bhi.reshape(n_seg, n_bins, 3)
         # Left sides take bins [0, k), right sides bins [k, n_bins), for k = 1 .. n_bins - 1.
         n_left = np.cumsum(count, axis=1)[:, :-1]
@@ -166,10 +173,7 @@ def _build_levels(lo, hi, centroid, leaf_size, n_bins, max_depth) -> dict:
         pos, seg = _segment_ids(level_start, level_count)
         tri = order[pos]
         n_seg = len(level_ids)
-        bmin = np.full((n_seg, 3), np.inf, dtype=np.float32)
-        bmax = np.full((n_seg, 3), -np.inf, dtype=np.float32)
-        np.minimum.at(bmin, seg, lo[tri])
-        np.maximum.at(bmax, seg, hi[tri])
+        bmin, bmax = _group_bounds(seg, lo[tri], hi[tri], n_seg, presorted=True)
         split_me = (level_count > leaf_size) & (depth < max_depth)
         left = np.full(n_seg, -1, np.int64)
         right = np.full(n_seg, -1, np.int64)
