@@ -19,11 +19,14 @@ FURNACE_TOL = 1e-6  # above the quadrature error (< 1e-8, see below), far below 
 
 def _check_against_numpy(got, want, idx):
     """rtol 1e-5, plus an absolute 1e-8 of each material's peak: fp32 exp() near its e^-80 cut
-    is good to ~2e-5 relative only, at values 1e-4 of the peak and below. Zeros stay zeros."""
-    peak = np.array([want[idx == k].max() for k in range(idx.max() + 1)])
-    err = np.abs(got - want) - (1e-5 * np.abs(want) + 1e-8 * peak[idx][:, None])
-    assert np.all(err <= 0), f"worst excess {err.max():.3g} at {np.unravel_index(err.argmax(), err.shape)}"
-    np.testing.assert_array_equal(got == 0, want == 0)
+    is good to ~2e-5 relative only, at values 1e-4 of the peak and below. Zeros stay zeros,
+    except that the two may cut a lobe's e^-80 tail at slightly different places."""
+    peak = np.array([want[idx == k].max() for k in range(idx.max() + 1)])[idx][:, None]
+    err = np.abs(got - want) - (1e-5 * np.abs(want) + 1e-8 * peak)
+    worst = np.unravel_index(err.argmax(), err.shape)
+    assert np.all(err <= 0), f"excess {err.max():.3g} at {worst}: {got[worst]} vs {want[worst]}"
+    zero_mismatch = (got == 0) != (want == 0)
+    assert not np.any(zero_mismatch & (np.abs(want) + np.abs(got) > 1e-20 * peak))
 
 
 @pytest.mark.parametrize("lobe", ["lambert", "phong", "ward", "ggx", "ggx schlick"])
@@ -71,6 +74,7 @@ def test_independent_of_batch_and_work_group_size(rt, rng, local_size):
     parts = np.concatenate([brdf_eval_device(rt, mats, idx[:cut], wi[:cut], wo[:cut], 4),
                             brdf_eval_device(rt, mats, idx[cut:], wi[cut:], wo[cut:])])
     np.testing.assert_array_equal(whole, parts)
+    np.testing.assert_array_equal(whole, brdf_eval_device(rt, mats, idx, wi, wo, batch=n // 7))
 
 
 def test_empty_batch_is_noop(rt):
@@ -94,6 +98,9 @@ def test_bad_inputs_raise_value_error(rt, evaluate):
         fn([lambert(0.5)], np.array([0.5]), w, w)
     with pytest.raises(ValueError, match="MATERIAL_DTYPE"):
         fn(np.zeros(3), np.array([0]), w, w)
+    if evaluate == "device":
+        with pytest.raises(ValueError, match="batch must be at least 1"):
+            brdf_eval_device(rt, [lambert(0.5)], np.array([0]), w, w, batch=0)
 
 
 def test_reciprocity(rt, rng):
@@ -104,8 +111,8 @@ def test_reciprocity(rt, rng):
     wi = np.concatenate([p[0] for p in pairs])
     wo = np.concatenate([p[1] for p in pairs])
     idx = np.repeat(np.arange(len(mats)), n)
-    np.testing.assert_allclose(brdf_eval_numpy(mats, idx, wo, wi), brdf_eval_numpy(mats, idx, wi, wo),
-                               rtol=1e-12, atol=0)
+    np.testing.assert_allclose(brdf_eval_numpy(mats, idx, wo, wi),
+                               brdf_eval_numpy(mats, idx, wi, wo), rtol=1e-12, atol=0)
     got, swapped = brdf_eval_device(rt, mats, idx, wi, wo), brdf_eval_device(rt, mats, idx, wo, wi)
     np.testing.assert_allclose(swapped, got, rtol=1e-6, atol=0)
 
@@ -235,8 +242,8 @@ def test_phong_furnace(n):
     assert abs(a[0] - 1.0) < 1e-7  # normalized: exactly 1 at normal incidence
     assert np.all(np.diff(a) < 0)  # and less away from it, as the lobe meets the horizon
     if n >= 100:  # a lobe wholly above the horizon integrates to cos(theta_o) exactly
-        np.testing.assert_allclose(a[ANGLES <= np.radians(60)], np.cos(ANGLES[ANGLES <= np.radians(60)]),
-                                   atol=1e-7)
+        low = ANGLES <= np.radians(60)
+        np.testing.assert_allclose(a[low], np.cos(ANGLES[low]), atol=1e-7)
 
 
 @pytest.mark.parametrize("alpha", [0.02, 0.035, 0.05, 0.1, 0.2, 0.35, 0.5])
@@ -270,7 +277,8 @@ def test_ggx_furnace(alpha):
 
 
 def test_ggx_energy_at_normal_incidence():
-    a0 = np.array([material_albedo_numpy(ggx(1.0, al), 0.0)[0] for al in (0.02, 0.05, 0.2, 0.5, 1.0)])
+    alphas = (0.02, 0.05, 0.2, 0.5, 1.0)
+    a0 = np.array([material_albedo_numpy(ggx(1.0, al), 0.0)[0] for al in alphas])
     assert abs(a0[1] - 1.0) < 1e-2 and abs(a0[0] - 1.0) < 1e-3  # -> 1 as alpha -> 0
     assert np.all(np.diff(a0) < 0)  # single scattering loses more energy the rougher it is
     # alpha = 1: D = 1/pi, Lambda(wi) = (1/cos_i - 1)/2, so a = int_0^1 mu / (1 + mu) dmu = 1 - ln 2
@@ -308,7 +316,8 @@ def _product_rule_albedo(brdf, theta_o, n_mu=400, n_phi=800):
 
 @pytest.mark.parametrize("material, theta", [(phong(1.0, 12.0), 40.0), (phong(1.0, 4.0), 80.0),
                                              (ward(1.0, 0.5), 60.0), (ward(1.0, 0.3), 85.0),
-                                             (ggx(1.0, 0.6), 70.0), (ggx(0.5, 1.0, "schlick"), 30.0)],
+                                             (ggx(1.0, 0.6), 70.0),
+                                             (ggx(0.5, 1.0, "schlick"), 30.0)],
                          ids=["phong12", "phong4", "ward.5", "ward.3", "ggx.6", "ggx1s"])
 def test_quadrature_agrees_with_a_plain_product_rule(material, theta):
     def f(wi, wo):

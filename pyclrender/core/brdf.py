@@ -7,14 +7,16 @@ compute in float64 from the given directions and follow the kernel formula for f
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 import pyopencl as cl
 
 from ..device import Runtime
 from ..selfcheck import check
 from .launch import global_size, local_size_for
-from .material import (FRESNEL_SCHLICK, LOBE_GGX, LOBE_NONE, LOBE_PHONG, LOBE_WARD,
-                       MATERIAL_DTYPE, ggx, lambert, material_table, phong, ward)
+from .material import (FRESNEL_SCHLICK, LOBE_GGX, LOBE_PHONG, LOBE_WARD, ggx, lambert,
+                       material_table, phong, ward)
 
 # Same cut as BRDF_EXP_CUT in brdf.h: lobes are 0 where their exponential factor is below e^-80.
 EXP_CUT = 80.0
@@ -81,14 +83,11 @@ def glossy_numpy(m: np.ndarray, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     """The glossy lobe alone of records m (k,) for directions above the horizon, shape (k, 3)."""
     out = np.zeros((len(m), 3))
     spec = m["specular"][:, :3].astype(np.float64)
-    for lobe, fn in ((LOBE_PHONG, lambda s, r, a, b: phong_numpy(s, r["exponent"], a, b)),
-                     (LOBE_WARD, lambda s, r, a, b: ward_numpy(s, r["alpha"], a, b)),
-                     (LOBE_GGX, lambda s, r, a, b: ggx_numpy(s, r["alpha"], r["fresnel"], a, b))):
-        sel = m["lobe"] == lobe
-        if np.any(sel):
-            rec = {k: m[k][sel].astype(np.float64) if k != "fresnel" else m[k][sel]
-                   for k in ("exponent", "alpha", "fresnel")}
-            out[sel] = fn(spec[sel], rec, wi[sel], wo[sel])
+    n, alpha = m["exponent"].astype(np.float64), m["alpha"].astype(np.float64)
+    p, w, g = (np.flatnonzero(m["lobe"] == lobe) for lobe in (LOBE_PHONG, LOBE_WARD, LOBE_GGX))
+    out[p] = phong_numpy(spec[p], n[p], wi[p], wo[p])
+    out[w] = ward_numpy(spec[w], alpha[w], wi[w], wo[w])
+    out[g] = ggx_numpy(spec[g], alpha[g], m["fresnel"][g], wi[g], wo[g])
     return out
 
 
@@ -135,8 +134,20 @@ def brdf_eval_numpy(materials, mat_index, wi, wo) -> np.ndarray:
     return out
 
 
-def brdf_eval_device(rt: Runtime, materials, mat_index, wi, wo, local_size=None) -> np.ndarray:
-    """The device's BRDF values (kernel ``brdf_eval_batch``), shape (n, 3), float32."""
+def brdf_eval_device(rt: Runtime, materials, mat_index, wi, wo, local_size=None,
+                     batch: Optional[int] = None) -> np.ndarray:
+    """The device's BRDF values (kernel ``brdf_eval_batch``), shape (n, 3), float32.
+
+    Parameters
+    ----------
+    rt : Runtime
+    materials, mat_index, wi, wo : as for :func:`brdf_eval_numpy`
+    local_size : int, optional
+        Work-group size; the driver's choice by default.
+    batch : int, optional
+        Items per launch; by default what fits both the largest buffer (12 bytes an item per
+        array) and half the global memory (40 bytes an item in all).
+    """
     table = material_table(materials)
     idx = _indices(mat_index, len(table))
     n = len(idx)
@@ -145,17 +156,25 @@ def brdf_eval_device(rt: Runtime, materials, mat_index, wi, wo, local_size=None)
     out = np.empty((n, 3), dtype=np.float32)
     if n == 0:
         return out
+    if batch is None:
+        batch = max(1, min(int(rt.device.max_mem_alloc_size) // 12,
+                           int(rt.device.global_mem_size) // 80))
+    elif batch < 1:
+        raise ValueError(f"batch must be at least 1, got {batch}")
     mf = cl.mem_flags
-    d_m = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=table)
-    d_k = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=idx.astype(np.uint32))
-    d_i = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=wi)
-    d_o = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=wo)
-    d_f = cl.Buffer(rt.ctx, mf.WRITE_ONLY, out.nbytes)
     knl = rt.kernel("brdf.cl", "brdf_eval_batch")
     ls = local_size_for(rt, knl, local_size)
-    knl(rt.queue, (global_size(n, ls),), ls, np.uint32(n), d_m, np.uint32(len(table)), d_k,
-        d_i, d_o, d_f)
-    cl.enqueue_copy(rt.queue, out, d_f)
+    d_m = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=table)
+    for lo in range(0, n, batch):
+        hi = min(n, lo + batch)
+        d_k = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                        hostbuf=idx[lo:hi].astype(np.uint32))
+        d_i = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=wi[lo:hi])
+        d_o = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=wo[lo:hi])
+        d_f = cl.Buffer(rt.ctx, mf.WRITE_ONLY, (hi - lo) * 12)
+        knl(rt.queue, (global_size(hi - lo, ls),), ls, np.uint32(hi - lo), d_m,
+            np.uint32(len(table)), d_k, d_i, d_o, d_f)
+        cl.enqueue_copy(rt.queue, out[lo:hi], d_f)
     return out
 
 
@@ -244,8 +263,8 @@ def _graded_panels(x: np.ndarray, w: np.ndarray, edges: np.ndarray) -> tuple:
     return (edges[:-1, None] + half * (x + 1.0)).ravel(), (half * w).ravel()
 
 
-_PHI_NODES, _PHI_WEIGHTS = _graded_panels(
-    *np.polynomial.legendre.leggauss(8), np.concatenate([[0.0], 1.0 - 0.25 ** np.arange(1, 9), [1.0]]))
+_PHI_EDGES = np.concatenate([[0.0], 1.0 - 0.25 ** np.arange(1, 9), [1.0]])
+_PHI_NODES, _PHI_WEIGHTS = _graded_panels(*np.polynomial.legendre.leggauss(8), _PHI_EDGES)
 _T_GL = np.polynomial.legendre.leggauss(12)
 
 

@@ -174,7 +174,8 @@ def check_material_table(table: np.ndarray) -> None:
     lobe, fresnel = table["lobe"], table["fresnel"]
     problems = [
         (~np.isin(lobe, list(LOBE_NAMES)), f"lobe must be one of {sorted(LOBE_NAMES)}"),
-        (~np.isin(fresnel, list(FRESNEL_CODES.values())), "fresnel must be 0 (none) or 1 (schlick)"),
+        (~np.isin(fresnel, list(FRESNEL_CODES.values())),
+         "fresnel must be 0 (none) or 1 (schlick)"),
         ((fresnel != FRESNEL_NONE) & (lobe != LOBE_GGX), "fresnel applies to GGX only"),
         (np.any((table["diffuse"][:, :3] < 0) | (table["diffuse"][:, :3] > 1)
                 | ~np.isfinite(table["diffuse"][:, :3]), axis=1), "diffuse must lie in [0, 1]"),
