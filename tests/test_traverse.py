@@ -163,8 +163,11 @@ def test_independent_of_batch_and_work_group_size(rt, rng, batch_size, local_siz
     part = dev.closest_hit(orig, dirs, batch_size=batch_size, local_size=local_size)
     for f in ("t", "tri", "u", "v"):
         np.testing.assert_array_equal(getattr(part, f), getattr(whole, f))
-    np.testing.assert_array_equal(dev.any_hit(orig, dirs, 0, 0.5, batch_size=batch_size),
-                                  dev.any_hit(orig, dirs, 0, 0.5))
+    tmax = rng.uniform(0.1, 1.0, len(orig)).astype(np.float32)       # per-ray limits, batched
+    np.testing.assert_array_equal(dev.any_hit(orig, dirs, 0, tmax, batch_size=batch_size),
+                                  dev.any_hit(orig, dirs, 0, tmax))
+    np.testing.assert_array_equal(dev.closest_hit(orig, dirs, 0, tmax, batch_size=batch_size).t,
+                                  dev.closest_hit(orig, dirs, 0, tmax).t)
 
 
 def test_empty_batch_and_empty_mesh(rt, rng):
