@@ -76,14 +76,17 @@ inline float3 sample_phong_lobe(float2 u, float3 axis, float n, float *pdf)
 }
 
 /* The Phong lobe of the BRDF: around the mirror direction of wo. */
-inline float pdf_phong(float3 wi, float3 wo, float n) { return pdf_phong_lobe(wi, reflect_local(wo), n); }
+inline float pdf_phong(float3 wi, float3 wo, float n)
+{
+    return pdf_phong_lobe(wi, reflect_local(wo), n);
+}
 
 inline float3 sample_phong(float2 u, float3 wo, float n, float *pdf)
 {
     return sample_phong_lobe(u, reflect_local(wo), n, pdf);
 }
 
-/* ---- half-vector helpers ----------------------------------------------------------------------- */
+/* ---- half-vector helpers --------------------------------------------------------------------- */
 
 /* The half vector of (wo, wi) in the upper hemisphere, or 0 when wi = -wo (no half vector). */
 inline float3 half_vector_up(float3 wo, float3 wi)
@@ -95,7 +98,7 @@ inline float3 half_vector_up(float3 wo, float3 wi)
     return h.z < 0.0f ? -h : h;
 }
 
-/* ---- isotropic Ward: Walter 2005, "Notes on the Ward BRDF", half-vector sampling -------------- */
+/* ---- isotropic Ward: Walter 2005, "Notes on the Ward BRDF", half-vector sampling ------------- */
 
 /* p_h(h) = exp(-tan^2(theta_h) / alpha^2) / (pi alpha^2 cos^3(theta_h)) for h.z > 0. */
 inline float ward_half_pdf(float3 h, float alpha)
@@ -129,7 +132,7 @@ inline float3 sample_ward(float2 u, float3 wo, float alpha, float *pdf)
     return reflect_about(wo, h);
 }
 
-/* ---- GGX / Trowbridge-Reitz, isotropic alpha ----------------------------------------------------- */
+/* ---- GGX / Trowbridge-Reitz, isotropic alpha ------------------------------------------------- */
 
 /* D(h) = alpha^2 / (pi ((alpha^2 - 1) cos^2 + 1)^2), the bracket written alpha^2 cos^2 + sin^2 so
  * that sharp lobes (alpha ~ 0.05) do not lose it to cancellation. */
@@ -149,7 +152,7 @@ inline float ggx_g1(float3 w, float alpha)
     return 2.0f * w.z / (w.z + sqrt(w.z * w.z + a2 * (w.x * w.x + w.y * w.y)));
 }
 
-/* pdf(wi) = D_wo(h) / (4 wo.h) = G1(wo) D(h) / (4 wo.z); wo.h >= 0 holds for h = (wo+wi)/|wo+wi|. */
+/* pdf(wi) = D_wo(h) / (4 wo.h) = G1(wo) D(h) / (4 wo.z); wo.h >= 0 holds for h = unit(wo + wi). */
 inline float pdf_ggx(float3 wi, float3 wo, float alpha)
 {
     if (!(wo.z > 0.0f)) return 0.0f;
@@ -186,7 +189,7 @@ inline float3 sample_ggx(float2 u, float3 wo, float alpha, float *pdf)
     return wi;
 }
 
-/* ---- dispatch by kind (param: Phong exponent, Ward or GGX alpha; unused otherwise) ------------- */
+/* ---- dispatch by kind (param: Phong exponent, Ward or GGX alpha; unused otherwise) ----------- */
 
 inline float3 sample_direction(int kind, float2 u, float3 wo, float param, float *pdf)
 {

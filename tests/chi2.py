@@ -102,7 +102,8 @@ class SphereGrid:
             th, ph = np.broadcast_arrays(theta[:, :, None], phi[:, None, :])
             values = np.asarray(pdf(self.direction(th, ph).reshape(-1, 3)),
                                 dtype=np.float64).reshape(th.shape)
-            wt = (0.5 * (t1 - t0) * w * np.sin(theta))[:, :, None] * (0.5 * (p1 - p0) * w)[:, None, :]
+            wt = ((0.5 * (t1 - t0) * w * np.sin(theta))[:, :, None]
+                  * (0.5 * (p1 - p0) * w)[:, None, :])
             out[i:i + chunk] = np.sum(values * wt, axis=(1, 2))
         return out
 
@@ -180,7 +181,8 @@ class Chi2Result:
 
 def _worst_cells(grid: SphereGrid, observed, expected, k: int = 5) -> str:
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.where(expected > 0, (observed - expected) / np.sqrt(expected), np.inf * (observed > 0))
+        z = np.where(expected > 0, (observed - expected) / np.sqrt(expected),
+                     np.inf * (observed > 0))
     lines = []
     for flat in np.argsort(-np.abs(np.nan_to_num(z, nan=0.0)), axis=None)[:k]:
         r, c = np.unravel_index(flat, observed.shape)

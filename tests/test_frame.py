@@ -1,4 +1,4 @@
-"""Orthonormal frames (kernels/frame.h, Duff et al. 2017): numpy mirror and kernel on every device."""
+"""Orthonormal frames (kernels/frame.h, Duff et al. 2017): numpy mirror, kernel on every device."""
 import numpy as np
 import pytest
 
@@ -35,8 +35,8 @@ def test_to_local_and_to_world_are_inverse(rng):
     basis = frame_numpy(normals)
     v = rng.normal(size=normals.shape)
     np.testing.assert_allclose(to_world_numpy(basis, to_local_numpy(basis, v)), v, atol=1e-12)
-    np.testing.assert_allclose(to_local_numpy(basis, normals), np.tile([0.0, 0.0, 1.0], (len(v), 1)),
-                               atol=1e-12)
+    np.testing.assert_allclose(to_local_numpy(basis, normals),
+                               np.tile([0.0, 0.0, 1.0], (len(v), 1)), atol=1e-12)
     # lengths and dot products are kept
     np.testing.assert_allclose(np.linalg.norm(to_local_numpy(basis, v), axis=1),
                                np.linalg.norm(v, axis=1), rtol=1e-12)

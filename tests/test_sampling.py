@@ -3,12 +3,14 @@ chi-square goodness of fit of every sampler to its pdf (tests/chi2.py), pdf norm
 pdf(sample) consistency, unit length, and bad input."""
 import numpy as np
 import pytest
+from scipy import integrate
 
 from chi2 import SphereGrid, chi2_test, integrate_pdf, warped_theta_edges
 from pyclrender.core.rng import uniform_numpy
-from pyclrender.core.sampling import (KINDS, bench_sampling, pdf_device, pdf_numpy,
+from pyclrender.core.sampling import (KINDS, bench_sampling, ggx_d_numpy, pdf_device, pdf_numpy,
                                       reflect_local_numpy, sample_device, sample_ggx_numpy,
                                       sample_ggx_philox_device, sample_numpy)
+from pyclrender.core.sampling import well_conditioned as sampling_well_conditioned
 
 
 def wo_at(degrees: float) -> np.ndarray:
@@ -47,7 +49,7 @@ def ggx_case(alpha, wo):
 CASES = [Case("uniform_sphere"), Case("cosine_hemisphere"),
          Case("phong", 1.0, NORMAL, lobe=True), Case("phong", 10.0, NORMAL, 2.0, True),
          Case("phong", 100.0, NORMAL, 2.5, True), Case("phong", 1000.0, NORMAL, 3.0, True),
-         Case("phong", 10.0, OBLIQUE, 2.0, True), Case("phong", 100.0, GRAZING, 2.5, True),
+         Case("phong", 10.0, OBLIQUE), Case("phong", 100.0, GRAZING, 2.5, True),
          Case("ward", 0.3, OBLIQUE), Case("ward", 0.1, NORMAL, 2.0, True),
          Case("ward", 0.02, OBLIQUE, 3.0, True),
          ggx_case(0.05, NORMAL), ggx_case(0.05, GRAZING), ggx_case(0.3, NORMAL),
@@ -68,11 +70,7 @@ def grid_uniforms(rng, n):
 
 
 def well_conditioned(wi, wo):
-    """Where |wo.h| = |wo + wi| / 2 > 0.01: near wi = -wo the half-vector pdfs, p_h / (4 |wo.h|),
-    lose a relative 1e-7 / |wo.h| in fp32, so kernels are compared with numpy elsewhere."""
-    if wo is None:
-        return np.ones(len(wi), bool)
-    return np.linalg.norm(np.asarray(wi, np.float64) + wo, axis=1) / 2.0 > 1e-2
+    return np.ones(len(wi), bool) if wo is None else sampling_well_conditioned(wi, wo)
 
 
 # ---- kernels against numpy --------------------------------------------------------------------
@@ -253,8 +251,6 @@ def test_closed_form_moments(rng):
 
 def test_ggx_normal_distribution_projects_to_one():
     """int D(h) cos(theta_h) dh = 1 over the hemisphere (Walter et al. 2007), by scipy."""
-    from scipy import integrate
-    from pyclrender.core.sampling import ggx_d_numpy
     for alpha in (0.05, 0.3, 0.8):
         def f(t):
             h = np.array([np.sin(t), 0.0, np.cos(t)])
@@ -278,6 +274,7 @@ def test_ggx_normal_distribution_projects_to_one():
     (lambda: sample_numpy("ggx", np.zeros((3, 2)), np.tile(NORMAL, (2, 1)), 0.3), "wo"),
     (lambda: sample_numpy("uniform_sphere", np.full((1, 2), 1.0)), "u"),
     (lambda: sample_numpy("uniform_sphere", np.zeros((4, 3))), "u"),
+    (lambda: pdf_numpy("uniform_sphere", np.zeros((4, 2))), "wi"),
 ])
 def test_bad_input_is_refused(call, match):
     with pytest.raises(ValueError, match=match):

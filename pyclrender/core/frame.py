@@ -13,7 +13,8 @@ from ..selfcheck import check
 from .launch import global_size, local_size_for
 
 
-def _unit_vectors(v, name: str) -> np.ndarray:
+def unit_vectors(v, name: str) -> np.ndarray:
+    """v as float64 (..., 3), or a ValueError naming ``name`` unless finite and unit to 1e-3."""
     a = np.asarray(v, dtype=np.float64)
     if a.ndim == 0 or a.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (..., 3), got {a.shape}")
@@ -28,7 +29,7 @@ def _unit_vectors(v, name: str) -> np.ndarray:
 
 def frame_numpy(normals: np.ndarray) -> np.ndarray:
     """Frames of unit normals (..., 3): (..., 3, 3) with rows t, b, n, as frame_from_normal()."""
-    n = _unit_vectors(normals, "normals")
+    n = unit_vectors(normals, "normals")
     x, y, z = n[..., 0], n[..., 1], n[..., 2]
     s = np.copysign(1.0, z)  # -0.0 takes the south branch, as copysign does on the device
     a = -1.0 / (s + z)
@@ -54,7 +55,7 @@ def frame_device(rt: Runtime, normals: np.ndarray, v: np.ndarray = None,
 
     Returns ``(basis (n, 3, 3), local (n, 3), world (n, 3))`` in float32.
     """
-    normals = np.ascontiguousarray(_unit_vectors(normals, "normals"), dtype=np.float32).reshape(-1, 3)
+    normals = unit_vectors(normals, "normals").astype(np.float32).reshape(-1, 3)
     n = len(normals)
     v = np.zeros_like(normals) if v is None else \
         np.ascontiguousarray(v, dtype=np.float32).reshape(-1, 3)

@@ -18,7 +18,7 @@ import pyopencl as cl
 
 from ..device import Runtime
 from ..selfcheck import check
-from .frame import _unit_vectors, frame_numpy, to_world_numpy
+from .frame import unit_vectors, frame_numpy, to_world_numpy
 from .launch import global_size, local_size_for
 from .rng import split_seed
 
@@ -43,7 +43,7 @@ def _reflect_about(w: np.ndarray, h: np.ndarray) -> np.ndarray:
     return 2.0 * _dot(w, h)[..., None] * h - w
 
 
-# ---- uniform sphere -------------------------------------------------------------------------------
+# ---- uniform sphere ------------------------------------------------------------------------------
 
 def pdf_uniform_sphere_numpy(wi: np.ndarray) -> np.ndarray:
     """1 / (4 pi) for every direction wi (..., 3)."""
@@ -60,7 +60,7 @@ def sample_uniform_sphere_numpy(u: np.ndarray) -> tuple:
     return dirs, pdf_uniform_sphere_numpy(dirs)
 
 
-# ---- cosine hemisphere ----------------------------------------------------------------------------
+# ---- cosine hemisphere ---------------------------------------------------------------------------
 
 def pdf_cosine_hemisphere_numpy(wi: np.ndarray) -> np.ndarray:
     """cos(theta) / pi above the surface (z > 0), else 0."""
@@ -76,13 +76,14 @@ def sample_cosine_hemisphere_numpy(u: np.ndarray) -> tuple:
     return np.stack([r * c, r * s, z], axis=-1), z * INV_PI
 
 
-# ---- normalized modified Phong lobe ----------------------------------------------------------------
+# ---- normalized modified Phong lobe --------------------------------------------------------------
 
 def pdf_phong_lobe_numpy(wi: np.ndarray, axis: np.ndarray, exponent: float) -> np.ndarray:
     """(n + 1) / (2 pi) cos^n(alpha) where cos(alpha) = wi . axis > 0, else 0."""
     c = _dot(np.asarray(wi, dtype=np.float64), np.asarray(axis, dtype=np.float64))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(c > 0.0, (exponent + 1.0) * 0.5 * INV_PI * np.maximum(c, 0.0) ** exponent, 0.0)
+        lobe = (exponent + 1.0) * 0.5 * INV_PI * np.maximum(c, 0.0) ** exponent
+    return np.where(c > 0.0, lobe, 0.0)
 
 
 def sample_phong_lobe_numpy(u: np.ndarray, axis: np.ndarray, exponent: float) -> tuple:
@@ -108,7 +109,7 @@ def sample_phong_numpy(u: np.ndarray, wo: np.ndarray, exponent: float) -> tuple:
     return sample_phong_lobe_numpy(u, reflect_local_numpy(wo), exponent)
 
 
-# ---- half vectors, Ward, GGX ------------------------------------------------------------------------
+# ---- half vectors, Ward, GGX ---------------------------------------------------------------------
 
 def _half_vector_up(wo: np.ndarray, wi: np.ndarray) -> tuple:
     """(h, valid): unit (wo + wi) flipped into z >= 0; invalid where wi = -wo."""
@@ -177,7 +178,8 @@ def pdf_ggx_numpy(wi: np.ndarray, wo: np.ndarray, alpha: float) -> np.ndarray:
     h = hv / np.where(length > 0.0, length, 1.0)[..., None]
     zo = wo[..., 2]
     ok = (zo > 0.0) & (length > 0.0)
-    return np.where(ok, ggx_g1_numpy(wo, alpha) * ggx_d_numpy(h, alpha) / (4.0 * np.where(ok, zo, 1.0)), 0.0)
+    value = ggx_g1_numpy(wo, alpha) * ggx_d_numpy(h, alpha) / (4.0 * np.where(ok, zo, 1.0))
+    return np.where(ok, value, 0.0)
 
 
 def ggx_visible_normal_numpy(u: np.ndarray, wo: np.ndarray, alpha: float) -> np.ndarray:
@@ -205,7 +207,7 @@ def ggx_visible_normal_numpy(u: np.ndarray, wo: np.ndarray, alpha: float) -> np.
 
 
 def sample_ggx_numpy(u: np.ndarray, wo: np.ndarray, alpha: float) -> tuple:
-    """Visible-normal sampling: h from D_wo, wi = wo mirrored about h; may fall below the surface."""
+    """Visible-normal sampling: h from D_wo, wi = wo mirrored about h; may fall below."""
     u = np.asarray(u, dtype=np.float64)
     wo = np.broadcast_to(np.asarray(wo, dtype=np.float64), u.shape[:-1] + (3,))
     h = ggx_visible_normal_numpy(u, wo, alpha)
@@ -266,8 +268,7 @@ def _check_wo(s: Sampler, kind: str, wo, n: int) -> np.ndarray:
         return np.array([[0.0, 0.0, 1.0]])
     if wo is None:
         raise ValueError(f"wo: {kind} needs wo, the unit direction towards the viewer")
-    w = _unit_vectors(wo, "wo").reshape(-1, 3)
-    w = w / np.linalg.norm(w, axis=1, keepdims=True)  # float32 inputs become unit in float64
+    w = unit_vectors(wo, "wo").reshape(-1, 3)
     if len(w) not in (1, n):
         raise ValueError(f"wo must be one vector or one per item ({n}), got {len(w)}")
     if s.wo_above and np.any(w[:, 2] <= 0.0):
@@ -285,6 +286,13 @@ def _check_uniforms(u) -> np.ndarray:
     return a
 
 
+def _check_directions(wi, dtype) -> np.ndarray:
+    a = np.asarray(wi, dtype=dtype)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"wi must have shape (n, 3), got {a.shape}")
+    return a
+
+
 def sample_numpy(kind: str, u: np.ndarray, wo=None, param=None) -> tuple:
     """Numpy reference of any kind: (dirs (n, 3), pdf (n,)) in float64."""
     s = _sampler(kind)
@@ -295,11 +303,11 @@ def sample_numpy(kind: str, u: np.ndarray, wo=None, param=None) -> tuple:
 def pdf_numpy(kind: str, wi: np.ndarray, wo=None, param=None) -> np.ndarray:
     """Numpy reference of the density of any kind at directions wi (n, 3)."""
     s = _sampler(kind)
-    wi = np.asarray(wi, dtype=np.float64).reshape(-1, 3)
+    wi = _check_directions(wi, np.float64)
     return s.pdf(wi, _check_wo(s, kind, wo, len(wi)), _check_param(s, kind, param))
 
 
-# ---- device ---------------------------------------------------------------------------------------
+# ---- device --------------------------------------------------------------------------------------
 
 def _to_device(rt: Runtime, a: np.ndarray):
     a = np.ascontiguousarray(a, dtype=np.float32)
@@ -339,7 +347,7 @@ def pdf_device(rt: Runtime, kind: str, wi: np.ndarray, wo=None, param=None,
                local_size: Optional[int] = None) -> np.ndarray:
     """The device's density of ``kind`` at directions wi (n, 3), float32."""
     s = _sampler(kind)
-    wi = np.asarray(wi, dtype=np.float32).reshape(-1, 3)
+    wi = _check_directions(wi, np.float32)
     n = len(wi)
     wo_arr, p = _check_wo(s, kind, wo, n), _check_param(s, kind, param)
     pdf = np.empty(n, np.float32)
@@ -401,41 +409,40 @@ def bench_sampling(rt: Runtime, n: int, alpha: float = 0.3, seed: int = 1) -> Ca
     return run
 
 
-# ---- selfchecks -------------------------------------------------------------------------------------
+# ---- selfchecks ----------------------------------------------------------------------------------
 
 SELFCHECK_PARAMS = {"uniform_sphere": None, "cosine_hemisphere": None, "phong": 20.0,
                     "ward": 0.2, "ggx": 0.3}
 
 
-def kernel_error(dirs, pdf, dirs_ref, pdf_ref) -> float:
-    """max |dirs - ref| and max |pdf - ref| / max(1, ref): the pdf error relative where pdf > 1."""
-    if len(dirs) == 0:
-        return 0.0
-    return max(float(np.max(np.abs(dirs - dirs_ref))),
-               float(np.max(np.abs(pdf - pdf_ref) / np.maximum(1.0, np.abs(pdf_ref)))))
+def well_conditioned(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
+    """Where |wo.h| = |wo + wi| / 2 > 0.01. Near wi = -wo (below the surface) half-vector pdfs,
+    p_h / (4 |wo.h|), lose a relative 1e-7 / |wo.h| in fp32: compare kernels elsewhere."""
+    return np.linalg.norm(np.asarray(wi, np.float64) + wo, axis=-1) / 2.0 > 1e-2
 
 
-def _selfcheck_inputs(n: int) -> tuple:
-    g = np.random.default_rng(11)
-    u = g.random((n, 2)).astype(np.float32)
-    wo, _ = sample_cosine_hemisphere_numpy(g.random((n, 2)))
-    return u, wo.astype(np.float32)
+def _relative(got, want) -> float:
+    return float(np.max(np.abs(got - want) / np.maximum(1.0, np.abs(want)), initial=0.0))
 
 
 def _register_selfcheck(kind: str) -> None:
     @check(f"sampling: {kind} vs numpy")
     def _check_kind(rt: Runtime) -> tuple:
-        u, wo = _selfcheck_inputs(32 if rt.oclgrind else 4096)
+        """max |dirs - ref|, and pdf errors relative where the pdf exceeds 1, of the sampling
+        kernel and of the pdf kernel (at float32 directions, the same input as numpy's)."""
+        g = np.random.default_rng(11)
+        n = 32 if rt.oclgrind else 4096
+        u = g.random((n, 2)).astype(np.float32)
+        wo = sample_cosine_hemisphere_numpy(g.random((n, 2)))[0].astype(np.float32)
         param = SELFCHECK_PARAMS[kind]
         dirs, pdf = sample_device(rt, kind, u, wo, param)
         want_dirs, want_pdf = sample_numpy(kind, u, wo, param)
-        err = kernel_error(dirs, pdf, want_dirs, want_pdf)
-        # the pdf kernel at the reference's directions, against the pdf reference there
-        # (rounded to float32 first: near wi = -wo the Ward pdf is ill-conditioned in its input)
         wi = want_dirs.astype(np.float32)
-        pdf_err = kernel_error(dirs, pdf_device(rt, kind, wi, wo, param), dirs,
-                               pdf_numpy(kind, wi, wo, param))
-        return max(err, pdf_err), 1e-4
+        at_wi, want_at_wi = pdf_device(rt, kind, wi, wo, param), pdf_numpy(kind, wi, wo, param)
+        ok = well_conditioned(want_dirs, wo)
+        err = max(float(np.max(np.abs(dirs - want_dirs))), _relative(pdf[ok], want_pdf[ok]),
+                  _relative(at_wi[ok], want_at_wi[ok]))
+        return err, 1e-4
 
 
 for _kind in KINDS:
