@@ -81,7 +81,7 @@ inline int bvh_triangle(__global const float *tri_verts, int prim, float3 o, flo
     float3 e2 = vload3(3 * prim + 2, tri_verts) - v0;
     float3 p = cross(d, e2);
     float det = dot(e1, p);
-    if (det == 0.0f) return 0;              /* ray parallel to the plane, or a degenerate triangle */
+    if (det == 0.0f) return 0;          /* ray parallel to the plane, or a degenerate triangle */
     float inv_det = 1.0f / det;
     float3 s = o - v0;
     float u = dot(s, p) * inv_det;

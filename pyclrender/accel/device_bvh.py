@@ -64,7 +64,8 @@ class DeviceBVH:
             self.nodes = cl.Buffer(rt.ctx, ro, hostbuf=np.ascontiguousarray(bvh.nodes, NODE_DTYPE))
             self.verts = cl.Buffer(rt.ctx, ro, hostbuf=np.ascontiguousarray(
                 bvh.tri_verts, np.float32).reshape(-1))
-            self.tri_ids = cl.Buffer(rt.ctx, ro, hostbuf=np.ascontiguousarray(bvh.tri_ids, np.int32))
+            self.tri_ids = cl.Buffer(rt.ctx, ro,
+                                     hostbuf=np.ascontiguousarray(bvh.tri_ids, np.int32))
 
     @classmethod
     def from_triangles(cls, rt: Runtime, tris: np.ndarray, **build_args) -> "DeviceBVH":

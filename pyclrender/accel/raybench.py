@@ -1,4 +1,4 @@
-"""``pyclrender bench rays``: rays per second of our OpenCL traversal and of Embree on the same rays.
+"""``pyclrender bench rays``: rays per second of our OpenCL traversal and of Embree, same rays.
 
 Two kinds of rays over one mesh: coherent pinhole-camera rays framing the mesh, and incoherent
 rays leaving random surface points in cosine-distributed directions about the outward normal.
@@ -69,7 +69,8 @@ def box_rays(tris: np.ndarray, n: int, rng: np.random.Generator, aimed: float = 
     d = rng.normal(size=(n, 3))
     k = int(aimed * n)
     d[:k] = centre + rng.uniform(-0.5, 0.5, (k, 3)) * ext - orig[:k]
-    return orig.astype(np.float32), (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return orig.astype(np.float32), d.astype(np.float32)
 
 
 def surface_rays(tris: np.ndarray, n: int, rng: np.random.Generator) -> tuple:
