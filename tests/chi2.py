@@ -150,7 +150,7 @@ def pooled_chi2(observed: np.ndarray, expected: np.ndarray, min_expected: float 
     """(statistic, degrees of freedom, p-value) with cells expecting < min_expected pooled into
     one (itself merged into the next-smallest cell if still below min_expected)."""
     o, e = np.ravel(observed).astype(np.float64), np.ravel(expected).astype(np.float64)
-    order = np.argsort(e)
+    order = np.argsort(e, kind="stable")
     o, e = o[order], e[order]
     n_small = int(np.searchsorted(e, min_expected))
     pool_o, pool_e = o[:n_small].sum(), e[:n_small].sum()
@@ -162,6 +162,8 @@ def pooled_chi2(observed: np.ndarray, expected: np.ndarray, min_expected: float 
         o, e = np.append(o, pool_o), np.append(e, pool_e)
     if len(e) < 2:
         raise ValueError("fewer than two cells to test: take more samples or a coarser grid")
+    if np.any((e <= 0) & (o > 0)):
+        return np.inf, len(e) - 1, 0.0
     statistic = float(np.sum((o - e) ** 2 / e))
     dof = len(e) - 1
     return statistic, dof, float(stats.chi2.sf(statistic, dof))

@@ -3,9 +3,10 @@ chi-square goodness of fit of every sampler to its pdf (tests/chi2.py), pdf norm
 pdf(sample) consistency, unit length, and bad input."""
 import numpy as np
 import pytest
-from scipy import integrate
+from scipy import integrate, stats
 
-from chi2 import SphereGrid, chi2_test, integrate_pdf, warped_theta_edges
+from chi2 import (SphereGrid, chi2_test, integrate_pdf, pooled_chi2, sidak_threshold,
+                  warped_theta_edges)
 from pyclrender.core.rng import uniform_numpy
 from pyclrender.core.sampling import (KINDS, bench_sampling, ggx_d_numpy, pdf_device, pdf_numpy,
                                       reflect_local_numpy, sample_device, sample_ggx_numpy,
@@ -181,6 +182,37 @@ def test_chi2_of_kernel_samples(rt, rng, case):
     dirs, _ = sample_device(rt, case.kind, u, wo, case.param)
     result = chi2_test(dirs, case.pdf, case.grid, n_tests=N_CHI2_TESTS)
     assert result.ok, result.message
+
+
+# ---- the harness itself -----------------------------------------------------------------------
+
+def test_harness_cell_integrals_are_the_cells_solid_angles():
+    grid = SphereGrid(warped_theta_edges(7, 2.0), n_phi=5, axis=(0.3, -0.4, 0.866),
+                      breaks=(1.0,))
+    e = grid.theta_edges
+    exact = (np.cos(e[:-1]) - np.cos(e[1:]))[:, None] * np.full(5, 2 * np.pi / 5)
+    np.testing.assert_allclose(grid.cell_integrals(lambda w: np.ones(len(w))), exact, rtol=1e-12)
+
+
+def test_harness_bins_directions_into_their_cells():
+    axis = np.array([0.0, 0.6, 0.8])
+    grid = SphereGrid(warped_theta_edges(9), n_phi=4, axis=axis)
+    counts = grid.histogram(np.array([axis, -axis]))
+    assert counts[0].sum() == 1 and counts[-1].sum() == 1 and counts.sum() == 2
+
+
+def test_harness_pooled_chi2_agrees_with_scipy_and_pools_small_cells():
+    observed = np.array([12, 9, 30, 41, 2, 1, 0])
+    expected = np.array([10.0, 11.0, 35.0, 35.5, 1.5, 1.5, 0.5])
+    stat, dof, p = pooled_chi2(observed, expected)
+    # the three cells expecting < 5 pool into one expecting 3.5, itself below 5 and merged
+    # into the smallest remaining cell (10 + 3.5)
+    o = np.array([12 + 3, 9, 30, 41])
+    e = np.array([10 + 3.5, 11.0, 35.0, 35.5])
+    want = stats.chisquare(o, e)
+    assert dof == 3 and np.isclose(stat, want.statistic) and np.isclose(p, want.pvalue)
+    assert np.isclose(sidak_threshold(0.01, 1), 0.01)
+    assert np.isclose(1 - (1 - sidak_threshold(0.01, 20)) ** 20, 0.01)
 
 
 # ---- statistics of the numpy references ----------------------------------------------------------
