@@ -15,7 +15,9 @@ from typing import Callable
 from .device import Runtime
 
 # Modules whose import registers their checks, in the order the table lists them.
-_MODULES = ("rng", "sampling", "brdf", "sh")
+_MODULES = ("pyclrender.core.rng", "pyclrender.core.sampling", "pyclrender.core.brdf",
+            "pyclrender.core.sh", "pyclrender.accel.device_bvh",
+            "pyclrender.integrators.checks")
 
 _CHECKS: dict = {}
 
@@ -42,7 +44,7 @@ class CheckResult:
 
 def registered() -> dict:
     for m in _MODULES:
-        importlib.import_module(f"pyclrender.core.{m}")
+        importlib.import_module(m)
     return dict(_CHECKS)
 
 

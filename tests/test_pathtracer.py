@@ -4,6 +4,7 @@ import pytest
 
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.core.structs import layout_mismatches
+from pyclrender.integrators.checks import closed_box_scene
 from pyclrender.integrators.device_scene import LIGHT_DTYPE
 from pyclrender.integrators.pathtracer import PathTracer, camera_vectors, render
 from pyclrender.scene import materials as M
@@ -18,20 +19,9 @@ def test_light_struct_layout(rt):
     assert layout_mismatches(rt, "lights.h", "light_t", LIGHT_DTYPE) == []
 
 
-def closed_box(albedo=0.5, emission=0.5, size=8):
-    """Camera inside a cube whose inward-facing walls all emit: L = Le / (1 - albedo)."""
-    b = SceneBuilder("closed-box")
-    b.add_material(M.lambert("wall", albedo))
-    v, t, _ = cube()
-    b.add_mesh("box", v, t[:, ::-1], "wall", emission=emission)  # inward winding emits inward
-    b.camera = Camera(eye=(0.1, -0.2, 0.05), target=(1.0, 0.3, 0.2), fov=70, width=size,
-                      height=size)
-    return b.build()
-
-
 def test_closed_emitting_box_has_known_radiance(rt):
     size, spp = (4, 4) if rt.oclgrind else (16, 32)
-    res = render(rt, closed_box(0.5, 0.5, size), spp=spp, seed=3)
+    res = render(rt, closed_box_scene(0.5, 0.5, size), spp=spp, seed=3)
     beauty = res.layers["beauty"]
     assert np.all(np.isfinite(beauty)) and beauty.min() >= 0
     assert beauty.mean() == pytest.approx(1.0, rel=0.03 if not rt.oclgrind else 0.3)

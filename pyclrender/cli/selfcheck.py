@@ -20,11 +20,11 @@ def run(args) -> int:
     try:
         if not args.json:
             print(f"selfcheck on {rt.name} ({rt.device.platform.name.strip()})")
-            print(f"  {'check':<44} {'result':<6} {'error':>10} {'tolerance':>10} {'time':>8}")
+            print(f"  {'check':<50} {'result':<6} {'error':>10} {'tolerance':>10} {'time':>8}")
 
         def show(r):
             if not args.json:
-                print(f"  {r.name:<44} {'pass' if r.ok else 'FAIL':<6} {r.error:>10.3g} "
+                print(f"  {r.name:<50} {'pass' if r.ok else 'FAIL':<6} {r.error:>10.3g} "
                       f"{r.tolerance:>10.3g} {r.seconds:>7.2f}s", flush=True)
                 if r.detail:
                     print(f"      {r.detail}", flush=True)
