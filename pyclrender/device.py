@@ -106,7 +106,7 @@ def describe(device, index: Optional[int] = None) -> dict:
     return info
 
 
-def _labels(d) -> str:
+def labels(d) -> str:
     """What a name substring is matched against: device and platform names, 'pocl', the type."""
     words = [d.name, d.platform.name]
     if isinstance(d, _PlatformView):
@@ -127,7 +127,7 @@ def _match(devices: Sequence, spec: str, source: str):
             f"{source}={spec!r}: there are only {len(devices)} devices (0..{len(devices) - 1}); "
             "see `pyclrender devices`")
     low = spec.lower()
-    hits = [d for d in devices if low in _labels(d)]
+    hits = [d for d in devices if low in labels(d)]
     if hits:
         return hits[0]
     names = ", ".join(f"{i}: {d.name.strip()} ({d.platform.name.strip()})"

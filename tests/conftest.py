@@ -1,6 +1,7 @@
 """Every test that takes ``rt`` runs once per OpenCL device present (PyOpenCL's habit).
 
-``PYCLRENDER_TEST_DEVICES`` narrows the set (comma-separated name substrings, e.g. ``pocl``).
+``PYCLRENDER_TEST_DEVICES`` narrows the set (comma-separated substrings of what ``--device``
+matches: device or platform name, ``pocl``, the type, e.g. ``pocl`` or ``oclgrind``).
 On Oclgrind any diagnostic it logs during a test (invalid access, data race, uninitialised value)
 fails that test at teardown.
 """
@@ -9,7 +10,7 @@ import os
 import numpy as np
 import pytest
 
-from pyclrender.device import NoOpenCLError, Runtime, all_devices, is_oclgrind, is_pocl
+from pyclrender.device import NoOpenCLError, Runtime, all_devices, is_oclgrind, is_pocl, labels
 
 _RUNTIMES = {}
 
@@ -22,8 +23,7 @@ def present_devices():
     wanted = [w.strip().lower() for w in os.environ.get("PYCLRENDER_TEST_DEVICES", "").split(",")
               if w.strip()]
     if wanted:
-        devices = [d for d in devices if any(w in d.name.lower() or w in d.platform.name.lower()
-                                             for w in wanted)]
+        devices = [d for d in devices if any(w in labels(d) for w in wanted)]
     return devices
 
 
