@@ -1,0 +1,303 @@
+"""``pyclrender bench glossy``: the glossy-term methods (MC, SHRC, SDRC) at equal time.
+
+Protocol (one run, one machine, fixed seeds):
+1. G-buffer of pixel centres, shared by every method; a converged reference
+   (:mod:`.glossy_reference`, cached on disk).
+2. Per method: a warm-up call (program builds), then calibration runs at growing effort fit a
+   linear cost model t = a + b * effort (relative least squares).
+3. Per budget and method: the effort the model predicts for the budget, one timed run (its wall
+   time is ``time_s``, record creation included, reported as measured even when it overshoots),
+   and the point is added to the model for the next budget.
+
+Errors, over the pixels whose material has a glossy lobe (the others carry no glossy term):
+- ``relmse_glossy`` = mean((x - ref)^2 / (ref^2 + eps)) over pixels and channels, with
+  eps = EPS_REL * mean(ref)^2 (so near-black pixels do not dominate and the figure does not depend
+  on the scene's brightness); ``rmse_glossy`` = sqrt(mean((x - ref)^2)).
+- ``relmse_beauty``: a method's beauty is the reference beauty with the glossy reference replaced
+  by the method's glossy term, B - G_ref + G_method, compared with B (eps from B likewise). Every
+  method thus shares one non-glossy part, and the beauty error isolates the glossy term, weighted
+  by how much it matters in the image.
+The reference's own noise is estimated from its two halves and reported as ``noise_floor`` in the
+summary: measured relMSEs near it are limited by the reference, not the method.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from ..imageio import atomic_path, write_exr
+from ..integrators.device_scene import DeviceScene
+from ..integrators.glossy import compute_gbuffer
+from ..integrators.glossy_methods import REGISTRY, get_method
+from ..scene import load_scene
+from .csvout import ensure_dir, write_csv
+from .glossy_charts import glossiest_window, plot_crops, plot_error_vs_time
+from .glossy_reference import auto_reference_rays, glossy_reference
+
+COLUMNS = ("scene", "method", "budget_s", "time_s", "relmse_glossy", "rmse_glossy",
+           "relmse_beauty", "rays", "records", "samples_per_record", "hit_rate", "peak_mem_mb")
+MATERIAL_COLUMNS = ("scene", "method", "budget_s", "material", "lobe", "exponent", "alpha",
+                    "relmse_glossy")
+EPS_REL = 1e-2
+PLANNED_METHODS = ("mc", "shrc", "sdrc")   # the issue's methods: skipped until registered
+MAX_BUDGET_S = 3600.0
+SIZE_RANGE = (4, 2048)
+QUICK = {"budgets": (0.25, 0.5, 1.0), "size": 40, "ref_factor": 8, "ref_min": 128, "spp": 16}
+FULL = {"budgets": (1.0, 2.0, 4.0, 8.0), "size": 128, "ref_factor": 16, "ref_min": 512, "spp": 64}
+
+
+def check_budgets(budgets) -> list:
+    """Budgets in seconds as floats; ValueError unless each is finite, > 0 and <= MAX_BUDGET_S."""
+    try:
+        values = [float(b) for b in budgets]
+    except (TypeError, ValueError):
+        raise ValueError(f"budgets must be numbers of seconds, got {budgets!r}") from None
+    if not values:
+        raise ValueError("budgets: give at least one time budget")
+    for b in values:
+        if not (math.isfinite(b) and 0 < b <= MAX_BUDGET_S):
+            raise ValueError(f"budget {b!r} s: each budget must be > 0 and <= {MAX_BUDGET_S:g} s")
+    return sorted(set(values))
+
+
+def split_methods(methods: Sequence[str]) -> tuple:
+    """(runnable, skipped) where skipped maps a planned but unregistered method to the reason;
+    a name neither registered nor planned is a ValueError (a typo, not a missing method)."""
+    if isinstance(methods, str):
+        methods = [m for m in methods.split(",") if m]
+    runnable, skipped = [], {}
+    for m in dict.fromkeys(methods):
+        if m in REGISTRY:
+            runnable.append(m)
+        elif m in PLANNED_METHODS:
+            skipped[m] = (f"method {m!r} is not registered yet (registered: "
+                          f"{', '.join(REGISTRY)}): skipped, not run")
+        else:
+            raise ValueError(f"unknown glossy method {m!r}: registered {', '.join(REGISTRY)}; "
+                             f"planned {', '.join(PLANNED_METHODS)}")
+    if not runnable:
+        raise ValueError(f"methods {list(methods)!r}: none is registered "
+                         f"(registered: {', '.join(REGISTRY)})")
+    return runnable, skipped
+
+
+def glossy_mask(scene, gbuf) -> np.ndarray:
+    """(H, W) bool: pixels whose first hit has a material with a glossy lobe."""
+    lobed = np.array([m.lobe != "none" for m in scene.materials] + [False])
+    return lobed[np.where(gbuf.hit, gbuf.material, -1)].reshape(gbuf.height, gbuf.width)
+
+
+def epsilon(ref: np.ndarray, mask: np.ndarray) -> float:
+    """EPS_REL * mean(ref)^2 over ``mask`` (pixels and channels); a tiny floor if that is 0."""
+    m = float(np.mean(ref[mask], dtype=np.float64)) if mask.any() else 0.0
+    return max(EPS_REL * m * m, 1e-30)
+
+
+def relmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray, eps: float) -> float:
+    d = x[mask].astype(np.float64) - ref[mask]
+    return float(np.mean(d * d / (ref[mask].astype(np.float64) ** 2 + eps)))
+
+
+def rmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> float:
+    d = x[mask].astype(np.float64) - ref[mask]
+    return float(np.sqrt(np.mean(d * d)))
+
+
+class CostModel:
+    """t = a + b * effort fitted to (effort, seconds) points by least squares on relative error
+    (weights 1/t), with a >= 0 and b > 0; efforts below ``min_effort`` are never predicted."""
+
+    def __init__(self, min_effort: float = 0.0):
+        self.points: list = []
+        self.min_effort = float(min_effort)
+
+    def add(self, effort: float, seconds: float) -> None:
+        self.points.append((float(effort), max(float(seconds), 1e-6)))
+
+    def fit(self) -> tuple:
+        e, t = np.array(self.points).T
+        if len(set(e)) >= 2:
+            A = np.stack([np.ones_like(e), e], axis=1) / t[:, None]
+            (a, b), *_ = np.linalg.lstsq(A, np.ones_like(t), rcond=None)
+            if a >= 0 and b > 0:
+                return float(a), float(b)
+            if b > 0:  # a negative intercept is noise: refit through the origin
+                return 0.0, float(np.sum(e / t) / np.sum(e * e / t ** 2))
+        i = int(np.argmax(e))
+        return 0.0, float(t[i] / e[i])
+
+    def effort_for(self, seconds: float) -> float:
+        """The effort predicted to take ``seconds`` (at least ``min_effort``)."""
+        a, b = self.fit()
+        return max((seconds - a) / b, self.min_effort)
+
+
+def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6) -> CostModel:
+    """Warm up with effort 1 (program builds), then time runs whose effort moves towards
+    ``target_s``. Shrinking the effort stops where it no longer saves time (a method's minimum
+    work, MC's one ray per point): that effort becomes the model's floor."""
+    run(1.0)
+    model, effort, last = CostModel(), 1.0, None
+    for _ in range(max_runs):
+        t = run(effort)
+        model.add(effort, t)
+        if last is not None and effort < last[0] and t > 0.8 * last[1]:
+            model.min_effort = last[0]
+            break
+        if 0.5 * target_s <= t <= 2.0 * target_s:
+            break
+        last = (effort, t)
+        effort *= float(np.clip(target_s / max(t, 1e-4), 1 / 16, 16))
+    return model
+
+
+def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps) -> list:
+    rows = []
+    mat = gbuf.material.reshape(gbuf.height, gbuf.width)
+    for i, m in enumerate(scene.materials):
+        sel = mask & (mat == i)
+        if m.lobe == "none" or not sel.any():
+            continue
+        rows.append({"scene": name, "method": method, "budget_s": budget, "material": m.name,
+                     "lobe": m.lobe, "exponent": m.exponent, "alpha": m.alpha,
+                     "relmse_glossy": relmse(img, ref, sel, eps)})
+    return rows
+
+
+def _resolution(scene, size: Optional[int]) -> tuple:
+    w, h = scene.camera.width, scene.camera.height
+    s = max(1, int(size))
+    return (s, max(1, round(s * h / w))) if w >= h else (max(1, round(s * w / h)), s)
+
+
+def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_dir,
+                 quick: bool = False, methods: Sequence[str] = PLANNED_METHODS,
+                 size: Optional[int] = None, seed: int = 0,
+                 progress: Optional[Callable[[str], None]] = None, cache_dir=None,
+                 reference_rays: Optional[int] = None, reference_spp: Optional[int] = None) -> list:
+    """Run the equal-time comparison; write DIR/glossy.csv, glossy_materials.csv, glossy.png,
+    crops.png, reference.exr, <method>_<budget>.exr and summary.json; return the rows.
+
+    Parameters
+    ----------
+    scene_name : str
+        A built-in scene or a scene file.
+    budgets : sequence of float, or None
+        Seconds per method run; None: (0.25, 0.5, 1) with ``quick``, else (1, 2, 4, 8).
+    quick : bool
+        Small image, budgets and reference (about a minute on 2 cores).
+    size : int, optional
+        The image's longer side in pixels, aspect kept (default 40 quick, 128 otherwise).
+    progress : callable(str), optional
+        Receives one-line messages (also the skipped methods).
+    cache_dir : path, optional
+        Where references are cached (default :func:`glossy_reference.default_cache_dir`).
+    reference_rays, reference_spp : int, optional
+        Override the reference's rays per point (default: a multiple of MC's effort at the largest
+        budget) and its path-tracing spp.
+    """
+    mode = QUICK if quick else FULL
+    budgets = check_budgets(mode["budgets"] if budgets is None else budgets)
+    size = mode["size"] if size is None else size
+    if isinstance(size, bool) or int(size) != size or not SIZE_RANGE[0] <= size <= SIZE_RANGE[1]:
+        raise ValueError(f"size must be an integer in [{SIZE_RANGE[0]}, {SIZE_RANGE[1]}], "
+                         f"got {size!r}")
+    runnable, skipped = split_methods(methods)
+    say = progress or (lambda msg: None)
+    for reason in skipped.values():
+        say(reason)
+    out = Path(ensure_dir(out_dir))
+    base = load_scene(scene_name)
+    scene = base.with_resolution(*_resolution(base, size))
+    dscene = DeviceScene(rt, scene)
+    gbuf = compute_gbuffer(dscene)
+    mask = glossy_mask(scene, gbuf)
+    if not mask.any():
+        raise ValueError(f"scene {scene_name!r}: no glossy surface in view at "
+                         f"{gbuf.width}x{gbuf.height}; nothing to compare")
+    cal_target = float(np.clip(0.5 * budgets[0], 0.03, 2.0))
+    models, objects = {}, {}
+
+    def timer(method):
+        def run(effort):
+            t0 = time.perf_counter()
+            method.estimate(dscene, gbuf, effort, seed)
+            return time.perf_counter() - t0
+        return run
+
+    for m in dict.fromkeys(["mc", *runnable]):  # MC's cost also sizes the reference
+        objects[m] = get_method(m)
+        say(f"calibrating {m}")
+        models[m] = calibrate(timer(objects[m]), cal_target)
+    rays = reference_rays or auto_reference_rays(models["mc"].effort_for(budgets[-1]),
+                                                 mode["ref_factor"], mode["ref_min"])
+    ref = glossy_reference(dscene, gbuf, rays, reference_spp or mode["spp"], seed=seed,
+                           cache_dir=cache_dir, progress=say)
+    G, B = ref.glossy, ref.beauty
+    eps_g, eps_b = epsilon(G, mask), epsilon(B, mask)
+    shared = B - G   # the non-glossy part every method's beauty is built on
+    write_exr(out / "reference.exr", {"glossy": G, "beauty": B, "pt_glossy": ref.pt_glossy},
+              {"scene": scene.name, "rays_per_point": ref.rays_per_point, "spp": ref.spp})
+    rows, mat_rows, runs, images, errors = [], [], [], {}, {}
+    for budget in budgets:
+        for m in runnable:
+            effort = models[m].effort_for(budget)
+            t0 = time.perf_counter()
+            res = objects[m].estimate(dscene, gbuf, effort, seed)
+            wall = time.perf_counter() - t0
+            models[m].add(effort, wall)
+            img = np.asarray(res.image, np.float32)
+            beauty = shared + img
+            row = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": wall,
+                   "relmse_glossy": relmse(img, G, mask, eps_g), "rmse_glossy": rmse(img, G, mask),
+                   "relmse_beauty": relmse(beauty, B, mask, eps_b), "rays": int(res.rays),
+                   "records": int(res.records), "samples_per_record": float(res.samples_per_record),
+                   "hit_rate": float(res.hit_rate), "peak_mem_mb": float(res.peak_mem_mb)}
+            rows.append(row)
+            mat_rows += _material_rows(scene, gbuf, scene.name, m, budget, img, G, mask, eps_g)
+            exr = out / f"{m}_{budget:g}.exr"
+            meta = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": f"{wall:.4f}",
+                    "effort": f"{effort:.6g}", "seed": seed, "device": rt.name,
+                    "parameters": json.dumps(res.parameters, sort_keys=True, default=str)}
+            meta.update({f"param.{k}": v for k, v in res.parameters.items()})
+            write_exr(exr, {"glossy": img, "beauty": beauty}, meta)
+            runs.append({"method": m, "budget_s": budget, "effort": effort, "time_s": wall,
+                         "method_seconds": res.seconds, "parameters": res.parameters,
+                         "nonfinite_pixels": int((~np.isfinite(img)).any(axis=2).sum()),
+                         "exr": exr.name})
+            images[(m, budget)], errors[(m, budget)] = img, row["relmse_glossy"]
+            say(f"{m} at {budget:g} s: effort {effort:.4g}, {wall:.3f} s, "
+                f"relMSE {row['relmse_glossy']:.4g}")
+    write_csv(out / "glossy.csv", rows, COLUMNS)
+    write_csv(out / "glossy_materials.csv", mat_rows, MATERIAL_COLUMNS)
+    title = f"{scene.name} {gbuf.width}x{gbuf.height} on {rt.name}"
+    plot_error_vs_time(out / "glossy.png", rows, title)
+    window = glossiest_window(np.where(mask[..., None], G, 0),
+                              max(8, min(gbuf.width, gbuf.height) // 2))
+    plot_crops(out / "crops.png", G, images, errors, runnable, budgets, window,
+               f"glossy term at equal time, {title}")
+    noise = ref.noise_variance()
+    summary = {
+        "scene": scene.name, "resolution": [gbuf.width, gbuf.height], "device": rt.name,
+        "seed": seed, "quick": quick, "budgets_s": budgets, "glossy_pixels": int(mask.sum()),
+        "epsilon": {"rel": EPS_REL, "glossy": eps_g, "beauty": eps_b},
+        "reference": {"rays_per_point": ref.rays_per_point, "spp": ref.spp,
+                      "cache": str(ref.path), "computed_rays_per_point": ref.added_rays_per_point,
+                      "computed_spp": ref.added_spp, "seconds": ref.seconds,
+                      "noise_floor_relmse_glossy": float(np.mean(
+                          noise[mask] / (G[mask].astype(np.float64) ** 2 + eps_g))),
+                      "pt_glossy_over_reference_mean": float(
+                          ref.pt_glossy[mask].mean() / max(G[mask].mean(), 1e-30))},
+        "crop_window": {"y0": window[0], "y1": window[1], "x0": window[2], "x1": window[3]},
+        "methods": {m: {"cost_model_s": dict(zip(("a", "b"), models[m].fit())),
+                        "calibration": models[m].points} for m in runnable},
+        "skipped": skipped, "runs": runs, "rows": rows, "material_rows": mat_rows,
+    }
+    with atomic_path(out / "summary.json") as tmp:
+        Path(tmp).write_text(json.dumps(summary, indent=2, default=str))
+    return rows
