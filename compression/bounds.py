@@ -19,6 +19,9 @@ import pyopencl as cl
 
 from ..core.launch import global_size, local_size_for
 from ..device import Runtime
+from ..selfcheck import check
+from .distance import distances_to_cluster, error_scale
+from .pca import members
 
 _F32 = np.float32
 
@@ -149,3 +152,41 @@ def bound_scan_device(rt: Runtime, labels: np.ndarray, coef32: np.ndarray, thr1:
         buf(pq.C, _F32), buf(pq.dmu, _F32), _F32(pq.gamma), d_out)
     cl.enqueue_copy(rt.queue, cand, d_out)
     return cand
+
+
+def own_distances(X: np.ndarray, x_sq: np.ndarray, labels: np.ndarray, means: np.ndarray,
+                  components: np.ndarray) -> tuple:
+    """(d^2, rho^2, coef) of every vector to its current cluster, by the brute-force routine."""
+    n, m = len(X), components.shape[1]
+    d, rho, coef = np.empty(n), np.empty(n), np.empty((n, m))
+    for i, idx in enumerate(members(labels, len(means))):
+        if len(idx):
+            d[idx], rho[idx], coef[idx] = distances_to_cluster(X[idx], x_sq[idx], means[i],
+                                                               components[i])
+    return d, rho, coef
+
+
+def scan_inputs(X: np.ndarray, x_sq: np.ndarray, labels: np.ndarray, means: np.ndarray,
+                components: np.ndarray, own: tuple) -> tuple:
+    """The scan's inputs from the own-cluster (d^2, rho^2, coef):
+    (coef32, thr1, thr2sq, PairQuantities)."""
+    k, m, D = components.shape
+    gamma = error_scale(D, m)
+    mu_sq = np.einsum("jd,jd->j", means, means)
+    return (*point_thresholds(*own, x_sq + mu_sq.max(), gamma),
+            pair_quantities(means, components, gamma))
+
+
+@check("lpca: distance-bound scan vs numpy")
+def _check_bound_scan(rt: Runtime) -> tuple:
+    from .pca import fit_subspaces
+    from .synthetic import make_subspace_data
+    n, k, D, m = (200, 8, 16, 3) if rt.oclgrind else (4000, 16, 48, 6)
+    X, truth = make_subspace_data(n, D, k, m, noise=0.2, spread=1.5, random_state=1)
+    labels = truth["labels"].copy()
+    labels[::5] = (labels[::5] + 1) % k
+    means, comps, _ = fit_subspaces(X, labels, k, m)
+    x_sq = np.einsum("ij,ij->i", X, X)
+    args = scan_inputs(X, x_sq, labels, means, comps, own_distances(X, x_sq, labels, means, comps))
+    wrong = np.count_nonzero(bound_scan_device(rt, labels, *args) != bound_scan_numpy(labels, *args))
+    return float(wrong), 0.0

@@ -24,10 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..device import Runtime
-from .bounds import bound_scan_device, bound_scan_numpy, pair_quantities, point_thresholds
-from .distance import (canonical_distance_sq, distances_to_all, distances_to_cluster,
-                       error_scale)
-from .pca import members
+from .bounds import bound_scan_device, bound_scan_numpy, own_distances, scan_inputs
+from .distance import canonical_distance_sq, distances_to_all, distances_to_cluster, error_scale
 
 
 @dataclass
@@ -94,20 +92,13 @@ def classify_sortcluster(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
     stats = ClassifyStats()
     previous = np.asarray(previous, dtype=np.int64)
     t0 = time.perf_counter()
-    d_own = np.empty(n)
-    rho_own = np.empty(n)
-    coef_own = np.empty((n, m))
-    for i, idx in enumerate(members(previous, k)):
-        if len(idx):
-            d_own[idx], rho_own[idx], coef_own[idx] = distances_to_cluster(
-                X[idx], x_sq[idx], means[i], components[i])
+    own = own_distances(X, x_sq, previous, means, components)
+    d_own = own[0]
     t1 = time.perf_counter()
-    mu_sq = np.einsum("jd,jd->j", means, means)
-    coef32, thr1, thr2sq = point_thresholds(d_own, rho_own, coef_own, x_sq + mu_sq.max(), gamma)
-    pq = pair_quantities(means, components, gamma)
+    args = scan_inputs(X, x_sq, previous, means, components, own)
     scan = bound_scan_numpy if rt is None else (
         lambda *a: bound_scan_device(rt, *a))
-    cand = scan(previous, coef32, thr1, thr2sq, pq).astype(bool)
+    cand = scan(previous, *args).astype(bool)
     t2 = time.perf_counter()
     dist = np.full((n, k), np.inf)
     dist[np.arange(n), previous] = d_own

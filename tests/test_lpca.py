@@ -116,7 +116,8 @@ def test_estimator_contract():
     (dict(n_clusters=0), "n_clusters"), (dict(n_components=6), "n_components"),
     (dict(n_clusters=31), "n_clusters"), (dict(init="best"), "init"),
     (dict(classify="fast"), "classify"), (dict(tol=-1.0), "tol"),
-    (dict(sortmeans_reading="R3"), "sortmeans_reading"), (dict(max_iter=0), "max_iter")])
+    (dict(sortmeans_reading="R3"), "sortmeans_reading"), (dict(max_iter=0), "max_iter"),
+    (dict(device=3.5), "device")])
 def test_bad_parameters_are_refused(bad, match):
     X = np.random.default_rng(0).normal(size=(30, 6))
     kw = dict(n_clusters=3, n_components=2) | bad

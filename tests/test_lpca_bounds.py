@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from pyclrender.compression.bounds import (bound_scan_device, bound_scan_numpy, pair_quantities,
-                                           point_thresholds)
-from pyclrender.compression.distance import distances_to_cluster, error_scale
-from pyclrender.compression.pca import fit_subspaces, members
+from pyclrender.compression import bounds
+from pyclrender.compression.bounds import bound_scan_device, bound_scan_numpy, pair_quantities
+from pyclrender.compression.distance import error_scale
+from pyclrender.compression.pca import fit_subspaces
 from pyclrender.compression.synthetic import make_subspace_data
 
 
@@ -31,17 +31,9 @@ def random_model(rng, k, D, m, spread=1.0):
 
 def scan_inputs(X, labels, means, comps):
     """What classify_sortcluster hands to the scan."""
-    k, m, D = comps.shape
-    gamma = error_scale(D, m)
     x_sq = np.einsum("ij,ij->i", X, X)
-    d, rho, coef = np.empty(len(X)), np.empty(len(X)), np.empty((len(X), m))
-    for i, idx in enumerate(members(labels, k)):
-        if len(idx):
-            d[idx], rho[idx], coef[idx] = distances_to_cluster(X[idx], x_sq[idx], means[i],
-                                                               comps[i])
-    mu_sq = np.einsum("jd,jd->j", means, means)
-    c32, t1, t2 = point_thresholds(d, rho, coef, x_sq + mu_sq.max(), gamma)
-    return c32, t1, t2, pair_quantities(means, comps, gamma)
+    return bounds.scan_inputs(X, x_sq, labels, means, comps,
+                              bounds.own_distances(X, x_sq, labels, means, comps))
 
 
 def fitted_scenario(n, k, D, m, seed):
