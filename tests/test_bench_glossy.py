@@ -1,0 +1,232 @@
+"""``bench glossy``: the harness's files and figures, its reference cache, calibration, crops and
+command line."""
+import argparse
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from pyclrender.benchmarks import glossy_reference as gref
+from pyclrender.benchmarks.glossy import (COLUMNS, MATERIAL_COLUMNS, PLANNED_METHODS, CostModel,
+                                          bench_glossy, calibrate, check_budgets, split_methods)
+from pyclrender.benchmarks.glossy_charts import glossiest_window
+from pyclrender.cli import UsageError, add_device_option
+from pyclrender.cli.bench_glossy import add_parser
+from pyclrender.device import all_devices, is_pocl
+from pyclrender.imageio import read_exr
+from pyclrender.integrators.device_scene import DeviceScene
+from pyclrender.integrators.glossy import compute_gbuffer
+from pyclrender.integrators.glossy_methods import REGISTRY
+from pyclrender.scene import load_scene
+from pyclrender.scene.errors import SceneError
+
+
+def _tiny(rt):
+    """Arguments small enough for Oclgrind (a few dozen work items)."""
+    if rt.oclgrind:
+        return {"size": 8, "budgets": [0.05], "reference_rays": 4, "reference_spp": 1}
+    return {"size": 16, "budgets": [0.05, 0.1], "reference_rays": 64, "reference_spp": 2}
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        header = next(r)
+        return header, [dict(zip(header, row)) for row in r]
+
+
+def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
+    a = _tiny(rt)
+    messages = []
+    rows = bench_glossy(rt, "gloss-ladder", a["budgets"], tmp_path / "out",
+                        methods=PLANNED_METHODS, size=a["size"], seed=1,
+                        progress=messages.append, cache_dir=tmp_path / "cache",
+                        reference_rays=a["reference_rays"], reference_spp=a["reference_spp"])
+    ran = [m for m in PLANNED_METHODS if m in REGISTRY]
+    out = tmp_path / "out"
+    header, csv_rows = _read_csv(out / "glossy.csv")
+    assert tuple(header) == COLUMNS
+    assert [(r["method"], float(r["budget_s"])) for r in csv_rows] == \
+        [(m, b) for b in a["budgets"] for m in ran]
+    assert len(rows) == len(csv_rows) and all(tuple(r) == COLUMNS for r in rows)
+    for r in rows:
+        assert r["time_s"] > 0 and r["rays"] > 0
+        assert all(math.isfinite(r[k]) and r[k] >= 0
+                   for k in ("relmse_glossy", "rmse_glossy", "relmse_beauty"))
+    summary = json.loads((out / "summary.json").read_text())
+    for m in PLANNED_METHODS:
+        if m not in REGISTRY:  # reported as skipped, never faked
+            assert m in summary["skipped"] and any(m in msg and "skipped" in msg
+                                                   for msg in messages)
+            assert not (out / f"{m}_{a['budgets'][0]:g}.exr").exists()
+    for name in ("glossy.png", "crops.png"):
+        with Image.open(out / name) as im:
+            assert im.format == "PNG" and im.size[0] > 100 and im.size[1] > 100
+
+    # the errors recomputed from the written images by the documented formulas
+    ref, _ = read_exr(out / "reference.exr")
+    G, B = ref["glossy"].astype(np.float64), ref["beauty"].astype(np.float64)
+    scene = load_scene("gloss-ladder").with_resolution(*G.shape[1::-1])
+    gbuf = compute_gbuffer(DeviceScene(rt, scene))
+    lobed = np.array([m.lobe != "none" for m in scene.materials])
+    mat = gbuf.material.reshape(G.shape[:2])
+    mask = (mat >= 0) & lobed[np.maximum(mat, 0)]
+    eps_g, eps_b = 1e-2 * G[mask].mean() ** 2, 1e-2 * B[mask].mean() ** 2
+    for r in rows:
+        layers, meta = read_exr(out / f"{r['method']}_{r['budget_s']:g}.exr")
+        x = layers["glossy"].astype(np.float64)
+        assert r["relmse_glossy"] == pytest.approx(
+            np.mean((x[mask] - G[mask]) ** 2 / (G[mask] ** 2 + eps_g)), rel=1e-4)
+        assert r["rmse_glossy"] == pytest.approx(np.sqrt(np.mean((x[mask] - G[mask]) ** 2)),
+                                                 rel=1e-4)
+        assert r["relmse_beauty"] == pytest.approx(  # beauty differs by the glossy term only
+            np.mean((x[mask] - G[mask]) ** 2 / (B[mask] ** 2 + eps_b)), rel=1e-3)
+        assert meta["method"] == r["method"] and json.loads(meta["parameters"])
+        if r["method"] == "mc":
+            assert int(meta["param.rays_per_point"]) >= 1
+    header, mrows = _read_csv(out / "glossy_materials.csv")
+    assert tuple(header) == MATERIAL_COLUMNS
+    visible = {scene.materials[i].name for i in np.unique(mat[mask])}
+    assert {r["material"] for r in mrows} == visible
+    assert len(mrows) == len(visible) * len(rows)
+    assert summary["reference"]["computed_rays_per_point"] == a["reference_rays"]
+
+    # a second run reuses the cached reference: nothing recomputed
+    bench_glossy(rt, "gloss-ladder", a["budgets"][:1], tmp_path / "again", methods=["mc"],
+                 size=a["size"], seed=1, cache_dir=tmp_path / "cache",
+                 reference_rays=a["reference_rays"], reference_spp=a["reference_spp"])
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())["reference"]
+    assert again["computed_rays_per_point"] == 0 and again["computed_spp"] == 0
+    assert again["cache"] == summary["reference"]["cache"]
+
+
+def test_reference_cache_is_reused_extended_and_invalidated(rt, tmp_path, monkeypatch):
+    size, (r1, s1), (r2, s2) = ((8, (2, 1), (4, 2)) if rt.oclgrind else (12, (16, 2), (48, 6)))
+    scene = load_scene("gloss-ladder").with_resolution(size, size // 2)
+    ds = DeviceScene(rt, scene)
+    g = compute_gbuffer(ds)
+    first = gref.glossy_reference(ds, g, r1, s1, seed=5, cache_dir=tmp_path / "c")
+    assert (first.added_rays_per_point, first.added_spp) == (r1, s1)
+    again = gref.glossy_reference(ds, g, r1, s1, seed=5, cache_dir=tmp_path / "c")
+    assert (again.added_rays_per_point, again.added_spp) == (0, 0)
+    np.testing.assert_array_equal(again.glossy, first.glossy)
+    np.testing.assert_array_equal(again.beauty, first.beauty)
+    fewer = gref.glossy_reference(ds, g, 2, 1, seed=5, cache_dir=tmp_path / "c")
+    assert fewer.added_rays_per_point == 0 and fewer.rays_per_point == r1  # more is kept
+
+    more = gref.glossy_reference(ds, g, r2, s2, seed=5, cache_dir=tmp_path / "c")
+    assert (more.added_rays_per_point, more.added_spp) == (r2 - r1, s2 - s1)
+    fresh = gref.glossy_reference(ds, g, r2, s2, seed=5, cache_dir=tmp_path / "fresh")
+    assert fresh.added_rays_per_point == r2
+    for name in ("glossy", "glossy_a", "glossy_b", "beauty", "pt_glossy"):
+        np.testing.assert_allclose(getattr(more, name), getattr(fresh, name),
+                                   rtol=1e-5, atol=1e-6, err_msg=name)
+    assert more.glossy.max() > 0 and not np.array_equal(more.glossy_a, more.glossy_b)
+    other_seed = gref.glossy_reference(ds, g, r1, s1, seed=6, cache_dir=tmp_path / "c")
+    assert other_seed.added_rays_per_point == r1
+
+    monkeypatch.setattr(gref, "code_version", lambda: "kernels-changed")
+    changed = gref.glossy_reference(ds, g, r1, s1, seed=5, cache_dir=tmp_path / "c")
+    assert (changed.added_rays_per_point, changed.added_spp) == (r1, s1)
+    assert changed.path != more.path
+
+
+def test_kernel_hash_follows_cl_and_h_files_only(tmp_path):
+    (tmp_path / "a.cl").write_text("kernel void k() {}")
+    (tmp_path / "b.h").write_text("#define X 1")
+    (tmp_path / "notes.txt").write_text("x")
+    h0 = gref.kernel_hash(tmp_path)
+    (tmp_path / "notes.txt").write_text("y")
+    assert gref.kernel_hash(tmp_path) == h0
+    (tmp_path / "b.h").write_text("#define X 2")
+    h1 = gref.kernel_hash(tmp_path)
+    assert h1 != h0
+    (tmp_path / "c.cl").write_text("")
+    assert gref.kernel_hash(tmp_path) not in (h0, h1)
+    assert gref.code_version() == gref.kernel_hash()
+
+
+def test_scene_digest_sees_geometry_materials_and_camera():
+    a = load_scene("gloss-ladder")
+    assert gref.scene_digest(a) == gref.scene_digest(load_scene("gloss-ladder"))
+    assert gref.scene_digest(a) != gref.scene_digest(a.with_resolution(10, 5))
+    assert gref.scene_digest(a) != gref.scene_digest(load_scene("gloss-ladder",
+                                                                sphere_subdivisions=2))
+
+
+@pytest.mark.parametrize("budgets", [[0], [-1], [float("nan")], [float("inf")], [1e9], [],
+                                     ["x"], [1, 0]])
+def test_bad_budgets_are_refused(budgets):
+    with pytest.raises(ValueError, match="budget"):
+        check_budgets(budgets)
+
+
+def test_bad_methods_and_sizes_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="unknown glossy method 'mcc'"):
+        split_methods(["mc", "mcc"])
+    missing = [m for m in PLANNED_METHODS if m not in REGISTRY]
+    if missing:
+        runnable, skipped = split_methods(["mc", *missing])
+        assert runnable == ["mc"] and set(skipped) == set(missing)
+        with pytest.raises(ValueError, match="none is registered"):
+            split_methods(missing)
+    for size in (0, 3, 5000, 2.5):
+        with pytest.raises(ValueError, match="size"):
+            bench_glossy(None, "chess", [1], tmp_path, size=size, methods=["mc"])
+
+
+def test_calibration_predicts_the_effort_of_a_linear_cost():
+    cost = lambda e: 0.01 + 0.002 * e
+    model = calibrate(cost, target_s=0.2)
+    assert model.effort_for(1.0) == pytest.approx((1.0 - 0.01) / 0.002, rel=1e-6)
+    floor = calibrate(lambda e: 0.5 + 0.001 * max(e, 1.0), target_s=0.1)  # cannot go faster
+    assert floor.min_effort == 1.0 and floor.effort_for(0.05) == 1.0
+    m = CostModel()
+    m.add(10, 1.0)
+    assert m.effort_for(2.0) == pytest.approx(20.0)  # one point: proportional
+
+
+def test_crop_window_finds_the_brightest_glossy_region():
+    img = np.zeros((40, 60, 3))
+    img[25:31, 40:47] = 1.0
+    y0, y1, x0, x1 = glossiest_window(img, 10)
+    assert (y1 - y0, x1 - x0) == (10, 10)
+    assert y0 <= 25 and y1 >= 31 and x0 <= 40 and x1 >= 47
+    assert glossiest_window(img, 100) == (0, 40, 0, 60)
+
+
+def _cli(argv):
+    p = argparse.ArgumentParser()
+    add_parser(p.add_subparsers(dest="bench"), add_device_option)
+    args = p.parse_args(argv)
+    return args.run(args)
+
+
+@pytest.mark.parametrize("argv,what", [
+    (["--budgets", "0"], "--budgets"), (["--budgets", "1,x"], "--budgets"),
+    (["--budgets", "-2"], "--budgets"), (["--methods", "mc,foo"], "--methods"),
+    (["--size", "1"], "--size"), (["--seed", "-1"], "--seed"),
+    (["--reference-rays", "1"], "--reference-rays")])
+def test_cli_refuses_bad_input_before_opening_a_device(argv, what):
+    with pytest.raises(UsageError, match=what):
+        _cli(["glossy", "chess", *argv])
+
+
+def test_cli_refuses_an_unknown_scene():
+    with pytest.raises(SceneError, match="no-such-scene"):
+        _cli(["glossy", "no-such-scene", "--budgets", "1"])
+
+
+def test_cli_runs_and_prints_the_table(tmp_path, capsys):
+    if not any(is_pocl(d) for d in all_devices()):
+        pytest.skip("the CLI run uses PoCL")
+    rc = _cli(["glossy", "gloss-ladder", "--size", "12", "--budgets", "0.05", "--methods", "mc",
+               "--out", str(tmp_path / "o"), "--cache", str(tmp_path / "c"),
+               "--reference-rays", "16", "--device", "pocl", "--quiet"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "bench glossy gloss-ladder 12x6" in text and "rays_per_point=" in text
+    assert (tmp_path / "o" / "glossy.csv").is_file() and (tmp_path / "o" / "mc_0.05.exr").is_file()
