@@ -105,6 +105,16 @@ def contributions(points, normals, rec_pos, rec_nrm, rec_radius,
     return i[keep], k[keep], w[keep]
 
 
+def strongest(i: np.ndarray, k: np.ndarray, w: np.ndarray, limit: int) -> tuple:
+    """Keep the ``limit`` largest weights of each point (ties: lower record index first)."""
+    order = np.lexsort((k, -w, i))
+    i, k, w = i[order], k[order], w[order]
+    rank = np.arange(len(i)) - np.searchsorted(i, i, side="left")
+    keep = rank < limit
+    order = np.lexsort((k[keep], i[keep]))
+    return i[keep][order], k[keep][order], w[keep][order]
+
+
 def weight_sums(n_points: int, i: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.bincount(i, weights=w, minlength=n_points)
 
@@ -221,7 +231,7 @@ def place_records(points: np.ndarray, normals: np.ndarray, ids: np.ndarray,
         if rounds >= max_rounds:
             new = cand
         else:
-            sep = np.maximum(r_max[cand] / 2.0 ** (rounds - 1), r_min[cand])
+            sep = np.maximum(r_max[cand] / 2.0 ** rounds, r_min[cand])
             new = cand[select_separated(points[cand], priority[cand], sep)]
         r_new = np.asarray(create(new), np.float64)
         idx = np.concatenate([idx, new])

@@ -45,7 +45,9 @@ class MonteCarlo:
 
 
 # name -> "module:attribute" of a class whose instances are GlossyMethods.
-REGISTRY = {"mc": "pyclrender.integrators.glossy_methods:MonteCarlo"}
+REGISTRY = {"mc": "pyclrender.integrators.glossy_methods:MonteCarlo",
+            "sdrc": "pyclrender.cache.sdrc:SDRC",
+            "shrc": "pyclrender.cache.shrc:SHRC"}
 
 
 def register_method(name: str, target: str) -> None:

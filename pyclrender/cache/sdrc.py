@@ -1,0 +1,315 @@
+"""Spatial directional radiance caching (SDRC; Gassenbauer, Krivanek, Bouatouch, EGSR 2009) of
+the glossy term, batched: records placed in rounds, then directional lazy evaluation in waves.
+
+1. Records (position, normal, validity radius) are placed on the glossy pixels in rounds
+   (:func:`pyclrender.cache.records.place_records`). A new record at pixel q is seeded with q's own
+   lobe samples, traced from q; its radius is R = a d_hm min(1, sigma_f) (d_hm the harmonic mean
+   hit distance of the seeds, sigma_f the lobe width), clamped to pixel footprints and against
+   neighbours (design notes, ``shared/notes/sdrc.md``).
+2. Pixels are split into interleaved waves (by a seeded hash of the pixel index, so later waves
+   reuse what earlier ones traced). For each lobe sample w_j of a pixel and each record k with
+   positive weight whose tangent plane w_j is above, the record's stored sample nearest to w_j
+   is reused when within the tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
+   1 / (N pdf_j) the solid angle the sample stands for; the misses are deduplicated per record
+   in octahedral cells of size alpha_j, traced from p_k in one batch (radiance_batch) and stored.
+3. L~(w_j) = sum_k w_k L_k(w_j) / sum_k w_k; L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction
+   that no record can see is traced from the pixel itself, so no pixel is left black.
+
+``effort`` sets N = round(samples_per_effort * effort): samples per pixel, and through alpha_j
+the directional density (and so the samples per record) of the cache.
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+
+from ..integrators.glossy import GlossyResult, radiance_batch
+from ..integrators.glossy_methods import check_effort
+from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
+from .records import (WeightRule, contributions, harmonic_mean_distance, lobe_width,
+                      phong_equivalent_exponent, pixel_footprint, place_records,
+                      point_priorities, strongest)
+from .sdrc_lobe import derived_seed, glossy_pixels, sample_lobes
+from .sdrc_ltree import LTreeStore, octahedral_cells
+
+MAX_SAMPLES_PER_PIXEL = 4096
+_FALLBACK_ID = 1 << 31  # ray stream ids of pixel fallbacks, apart from record ids
+
+
+def _positive(name: str, value, integer: bool = False, allow_none: bool = False):
+    if value is None and allow_none:
+        return None
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not ok or not np.isfinite(value) or value <= 0 or (integer and int(value) != value):
+        kind = "an integer" if integer else "a finite number"
+        raise ValueError(f"{name} must be {kind} > 0, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def expand_pairs(pair_pixel: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple:
+    """Cross every (pixel, record) pair with its pixel's sample rows start..start+count.
+
+    Returns (pair index, sample row) per query, in pair order then sample order.
+    """
+    c = count[pair_pixel]
+    pair = np.repeat(np.arange(len(pair_pixel)), c)
+    offset = np.arange(len(pair)) - np.repeat(np.cumsum(c) - c, c)
+    return pair, start[pair_pixel][pair] + offset
+
+
+def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_depth: int) -> tuple:
+    """radiance_batch with the ray count padded to a multiple of 4096 by rays that start outside
+    the scene and leave it (one ray each, not counted): PoCL compiles a kernel variant per
+    launch shape, and so one shape keeps compilation out of the timings. Returns float64 (L, t)
+    and the rays traced."""
+    n = len(dirs)
+    if n == 0:
+        return np.zeros((0, 3)), np.zeros(0), 0
+    k = -n % 4096
+    lo, hi = (np.asarray(b, np.float64) for b in dscene.scene.bounds())
+    away = np.full((k, 3), 1.0 / np.sqrt(3.0))
+    pads = (np.tile(hi + (hi - lo) + 1.0, (k, 1)), away, away, np.zeros(k), np.zeros(k))
+    arrays = [np.concatenate([np.asarray(a, np.float64).reshape(n, -1).squeeze(-1)
+                              if np.ndim(a) == 1 else np.asarray(a, np.float64), p])
+              for a, p in zip((origins, normals, dirs, ids, samples), pads)]
+    L, t, rays = radiance_batch(dscene, *arrays, seed=seed, max_depth=max_depth)
+    return L[:n].astype(np.float64), t[:n].astype(np.float64), rays - k
+
+
+def rank_within(groups: np.ndarray) -> np.ndarray:
+    """0, 1, 2, ... within each group value, in array order."""
+    order = np.argsort(groups, kind="stable")
+    g = groups[order]
+    rank = np.empty(len(g), np.int64)
+    rank[order] = np.arange(len(g)) - np.searchsorted(g, g, side="left")
+    return rank
+
+
+class SDRC:
+    """The SDRC glossy method (``name = "sdrc"``); options are stored, checked in estimate.
+
+    Parameters
+    ----------
+    samples_per_effort : float, default 8
+        Lobe samples per pixel per unit of effort.
+    tolerance : float, default 1.0
+        kappa of the angular tolerance alpha_j = kappa sqrt(Omega_j / pi).
+    radius_scale : float, default 0.5
+        a in R = a d_hm min(1, sigma_f).
+    r_min_px, r_max_px : float, default 1.5 and 32
+        Radius bounds in pixel footprints at the record.
+    coverage : float, default 0.5
+        A pixel needs this weight sum, else a record is made there.
+    normal_deg : float, default 20
+        Normal deviation at which a record's weight reaches 0.
+    waves : int, default 8
+        Interleaved pixel subsets of the directional lazy evaluation.
+    max_records_per_pixel : int, default 4
+        Only the records with the largest weights at a pixel contribute (each costs lookups and
+        misses).
+    max_samples_per_record, max_total_samples : int, optional
+        Memory caps of the L-trees (None: no cap).
+    max_depth : int
+        Path length bound of the traced rays.
+    """
+
+    name = "sdrc"
+
+    def __init__(self, samples_per_effort: float = 8.0, tolerance: float = 1.0,
+                 radius_scale: float = 0.5, r_min_px: float = 1.5, r_max_px: float = 32.0,
+                 coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
+                 max_records_per_pixel: int = 4,
+                 max_samples_per_record: Optional[int] = None,
+                 max_total_samples: Optional[int] = None, max_depth: int = DEFAULT_MAX_DEPTH):
+        self.samples_per_effort = samples_per_effort
+        self.tolerance = tolerance
+        self.radius_scale = radius_scale
+        self.r_min_px = r_min_px
+        self.r_max_px = r_max_px
+        self.coverage = coverage
+        self.normal_deg = normal_deg
+        self.waves = waves
+        self.max_records_per_pixel = max_records_per_pixel
+        self.max_samples_per_record = max_samples_per_record
+        self.max_total_samples = max_total_samples
+        self.max_depth = max_depth
+
+    def _check(self) -> None:
+        for name in ("samples_per_effort", "tolerance", "radius_scale", "r_min_px", "r_max_px",
+                     "coverage", "normal_deg"):
+            _positive(name, getattr(self, name))
+        for name in ("waves", "max_depth", "max_records_per_pixel"):
+            _positive(name, getattr(self, name), integer=True)
+        for name in ("max_samples_per_record", "max_total_samples"):
+            _positive(name, getattr(self, name), integer=True, allow_none=True)
+        if self.r_min_px > self.r_max_px:
+            raise ValueError(f"r_min_px ({self.r_min_px}) must not exceed r_max_px "
+                             f"({self.r_max_px})")
+
+    def samples_per_pixel(self, effort: float) -> int:
+        n = max(1, int(round(self.samples_per_effort * check_effort(effort))))
+        if n > MAX_SAMPLES_PER_PIXEL:
+            raise ValueError(f"effort {effort!r} asks for {n} samples per pixel, more than "
+                             f"{MAX_SAMPLES_PER_PIXEL}; use a smaller effort")
+        return n
+
+    def estimate(self, dscene, gbuf, effort: float, seed: int = 0) -> GlossyResult:
+        self._check()
+        n_dirs = self.samples_per_pixel(effort)
+        t0 = time.perf_counter()
+        run = _SDRCRun(self, dscene, gbuf, n_dirs, seed)
+        image = run.render()
+        seconds = time.perf_counter() - t0
+        return GlossyResult("sdrc", image.reshape(gbuf.height, gbuf.width, 3).astype(np.float32),
+                            seconds, run.rays, records=run.n_records,
+                            samples_per_record=run.store.size / max(1, run.n_records),
+                            hit_rate=run.hits / max(1, run.queries),
+                            peak_mem_mb=run.peak_bytes / 2 ** 20, parameters=run.parameters())
+
+
+class _SDRCRun:
+    """One estimate: the state of the cache while it is built and used."""
+
+    def __init__(self, opts: SDRC, dscene, gbuf, n_dirs: int, seed: int):
+        self.o, self.ds, self.g, self.n_dirs, self.seed = opts, dscene, gbuf, n_dirs, seed
+        self.scene = dscene.scene
+        self.mat_records = self.scene.material_records()
+        self.pixels = np.flatnonzero(glossy_pixels(self.mat_records, gbuf))
+        self.rays = 0
+        self.hits = self.queries = 0
+        self.peak_bytes = 0
+        self.rule = WeightRule(normal_deg=opts.normal_deg)
+        self.store = LTreeStore(len(self.pixels), opts.max_samples_per_record,
+                                opts.max_total_samples)
+        self.traced = np.zeros(len(self.pixels), np.int64)  # rays traced per record
+        self.n_records = 0
+        self.traced_by = {}
+
+    def _trace(self, origins, normals, dirs, ids, samples, kind: str):
+        L, t, rays = trace_padded(self.ds, origins, normals, dirs, ids, samples,
+                                  derived_seed(self.seed, 2), self.o.max_depth)
+        self.rays += rays
+        self.traced_by[kind] = self.traced_by.get(kind, 0) + len(L)
+        return L, t
+
+    def render(self) -> np.ndarray:
+        g, P = self.g, self.pixels
+        image = np.zeros((g.n, 3))
+        self.image = image
+        if len(P) == 0:
+            return image
+        S = self.s = sample_lobes(self.mat_records, g, P, self.n_dirs, derived_seed(self.seed, 1))
+        local = np.searchsorted(P, S.pixel)  # sample row -> index into P
+        self.count = np.bincount(local, minlength=len(P))
+        self.start = np.cumsum(self.count) - self.count
+        self.sigma = np.array([lobe_width(m) for m in self.scene.materials])
+        pos = g.position[P].astype(np.float64)
+        nrm = g.shading_normal[P].astype(np.float64)
+        fp = pixel_footprint(self.scene.camera, g.distance[P])
+        self.placement = place_records(pos, nrm, P, self.o.r_min_px * fp, self.o.r_max_px * fp,
+                                       self._create, seed=derived_seed(self.seed, 3),
+                                       rule=self.rule, coverage=self.o.coverage)
+        rec = self.placement.point_index
+        self.rec_pos, self.rec_nrm = pos[rec], nrm[rec]
+        self.rec_ng = g.geometric_normal[P[rec]].astype(np.float64)
+        i, k, w = contributions(pos, nrm, self.rec_pos, self.rec_nrm, self.placement.radius,
+                                self.rule)
+        i, k, w = strongest(i, k, w, self.o.max_records_per_pixel)
+        self.pairs = len(i)
+        wave = np.floor(point_priorities(P, derived_seed(self.seed, 4)) * self.o.waves)
+        for v in range(self.o.waves):
+            sel = wave[i] == v
+            self._wave(i[sel], k[sel], w[sel], np.flatnonzero(wave == v), image)
+        return image
+
+    def _create(self, idx: np.ndarray) -> np.ndarray:
+        """Seed records at pixels P[idx] (ids n_records...) with those pixels' lobe samples."""
+        k = self.n_records + np.arange(len(idx))
+        self.n_records += len(idx)
+        pair, row = expand_pairs(np.arange(len(idx)), self.start[idx], self.count[idx])
+        rec = k[pair]
+        P = self.pixels
+        p = self.g.position[P[idx]][pair]
+        ng = self.g.geometric_normal[P[idx]][pair]
+        samples = rank_within(rec)
+        L, t = self._trace(p, ng, self.s.direction[row], rec, samples, "seed")
+        self.traced[k] = np.bincount(pair, minlength=len(idx))
+        self.store.insert(rec, self.s.direction[row], L, t)
+        d_hm = np.full(len(idx), np.inf)
+        has = np.bincount(pair, minlength=len(idx)) > 0
+        if has.any():
+            inv = np.where(np.isfinite(t), 1.0 / np.maximum(t, 1e-30), 0.0)
+            m = np.bincount(pair, weights=inv, minlength=len(idx))[has] / np.bincount(
+                pair, minlength=len(idx))[has]
+            d_hm[has] = np.where(m > 0, 1.0 / np.maximum(m, 1e-300), np.inf)
+        sigma = np.minimum(1.0, self.sigma[self.g.material[P[idx]]])
+        return self.o.radius_scale * d_hm * sigma
+
+    def _wave(self, pi, pk, pw, wave_pixels, image) -> None:
+        """Directional lazy evaluation for the pixel-record pairs (pi, pk, pw) of one wave."""
+        S, n = self.s, self.n_dirs
+        pair, row = expand_pairs(pi, self.start, self.count)
+        k, w = pk[pair], pw[pair]
+        d = S.direction[row]
+        up = np.einsum("ij,ij->i", d, self.rec_ng[k]) > 1e-4
+        pair, row, k, w, d = pair[up], row[up], k[up], w[up], d[up]
+        alpha = np.minimum(0.5, self.o.tolerance * np.sqrt(1.0 / (n * S.pdf[row] * np.pi)))
+        idx, ang = self.store.nearest(k, d)
+        hit = ang <= alpha
+        value = np.zeros((len(k), 3))
+        value[hit] = self.store.radiance[idx[hit]]
+        miss = np.flatnonzero(~hit)
+        if len(miss):
+            key = np.column_stack([k[miss], octahedral_cells(d[miss], alpha[miss])])
+            _, rep, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            rep = miss[rep]
+            kr = k[rep]
+            samples = self.traced[kr] + rank_within(kr)
+            L, t = self._trace(self.rec_pos[kr], self.rec_ng[kr], d[rep], kr, samples, "miss")
+            np.add.at(self.traced, kr, 1)
+            self.store.insert(kr, d[rep], L, t)
+            value[miss] = L[inv.reshape(-1)]
+        self.hits += int(hit.sum())
+        self.queries += len(k)
+        num = np.zeros((len(S.pixel), 3))
+        den = np.zeros(len(S.pixel))
+        np.add.at(num, row, w[:, None] * value)
+        np.add.at(den, row, w)
+        self.peak_bytes = max(self.peak_bytes, self.store.nbytes() + 120 * len(k))
+        # this wave's sample rows, and those no record could look up
+        rows = np.flatnonzero(np.isin(S.pixel, self.pixels[wave_pixels]))
+        orphan = rows[den[rows] <= 0]
+        L_tilde = np.zeros((len(S.pixel), 3))
+        good = rows[den[rows] > 0]
+        L_tilde[good] = num[good] / den[good, None]
+        if len(orphan):
+            px = S.pixel[orphan]
+            L, _ = self._trace(self.g.position[px], self.g.geometric_normal[px],
+                               S.direction[orphan], _FALLBACK_ID + px, S.slot[orphan],
+                               "fallback")
+            L_tilde[orphan] = L
+        np.add.at(image, S.pixel[rows], S.weight[rows] * L_tilde[rows] / n)
+
+    def parameters(self) -> dict:
+        per = {}
+        mats = self.g.material[self.pixels] if len(self.pixels) else np.zeros(0, np.int64)
+        rec_mat = mats[self.placement.point_index] if self.n_records else mats[:0]
+        for mi in np.unique(mats):
+            m = self.scene.materials[mi]
+            r = self.placement.radius[rec_mat == mi] if self.n_records else np.zeros(0)
+            per[m.name] = {"lobe": m.lobe, "phong_equivalent_exponent":
+                           round(phong_equivalent_exponent(m), 3),
+                           "sigma_f": round(float(self.sigma[mi]), 5),
+                           "radius_factor": round(self.o.radius_scale * min(1, self.sigma[mi]), 5),
+                           "records": int((rec_mat == mi).sum()),
+                           "mean_radius": float(r.mean()) if len(r) else 0.0}
+        return {"samples_per_pixel": self.n_dirs, "tolerance": self.o.tolerance,
+                "radius_scale": self.o.radius_scale, "waves": self.o.waves,
+                "max_samples_per_record": self.o.max_samples_per_record,
+                "max_total_samples": self.o.max_total_samples,
+                "stored_samples": self.store.size, "lookups": self.queries,
+                "traced": dict(self.traced_by),
+                "records_per_pixel": round(self.pairs / max(1, len(self.pixels)), 3),
+                "materials": per}
