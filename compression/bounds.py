@@ -129,8 +129,12 @@ def bound_scan_numpy(labels: np.ndarray, coef32: np.ndarray, thr1: np.ndarray,
 
 
 def bound_scan_device(rt: Runtime, labels: np.ndarray, coef32: np.ndarray, thr1: np.ndarray,
-                      thr2sq: np.ndarray, pq: PairQuantities, local_size=None) -> np.ndarray:
-    """The kernel ``lpca_bound_scan`` of kernels/lpca_bounds.cl; same result as the numpy path."""
+                      thr2sq: np.ndarray, pq: PairQuantities, local_size=None,
+                      max_rows: int = None) -> np.ndarray:
+    """The kernel ``lpca_bound_scan`` of kernels/lpca_bounds.cl; same result as the numpy path.
+
+    Rows go in launches of at most ``max_rows`` (default: what the allocation limit allows).
+    """
     n = len(labels)
     k = pq.order.shape[0]
     m = pq.g.shape[2]
@@ -144,13 +148,20 @@ def bound_scan_device(rt: Runtime, labels: np.ndarray, coef32: np.ndarray, thr1:
                          hostbuf=np.ascontiguousarray(a, dtype=dtype))
 
     knl = rt.kernel("lpca_bounds.cl", "lpca_bound_scan", defines=(f"LPCA_M={m}",))
-    d_out = cl.Buffer(rt.ctx, mf.WRITE_ONLY, cand.nbytes)
     ls = local_size_for(rt, knl, local_size)
-    knl(rt.queue, (global_size(n, ls),), ls, np.uint32(n), np.uint32(k),
-        buf(labels, np.int32), buf(coef32, _F32), buf(thr1, _F32), buf(thr2sq, _F32),
-        buf(pq.order, np.int32), buf(pq.kappa_sorted, _F32), buf(pq.a, _F32), buf(pq.g, _F32),
-        buf(pq.C, _F32), buf(pq.dmu, _F32), _F32(pq.gamma), d_out)
-    cl.enqueue_copy(rt.queue, cand, d_out)
+    pairs = [buf(pq.order, np.int32), buf(pq.kappa_sorted, _F32), buf(pq.a, _F32),
+             buf(pq.g, _F32), buf(pq.C, _F32), buf(pq.dmu, _F32), _F32(pq.gamma)]
+    # Rows per launch from the device's allocation limit (the widest per-row buffer is the
+    # (rows, k) mask or the (rows, m) coefficients); results do not depend on the split.
+    per_row = 4 * max(k, m, 1)
+    step = max(1, min(n, int(rt.device.max_mem_alloc_size) // (2 * per_row), max_rows or n))
+    for s in range(0, n, step):
+        e = min(n, s + step)
+        d_out = cl.Buffer(rt.ctx, mf.WRITE_ONLY, (e - s) * k)
+        knl(rt.queue, (global_size(e - s, ls),), ls, np.uint32(e - s), np.uint32(k),
+            buf(labels[s:e], np.int32), buf(coef32[s:e], _F32), buf(thr1[s:e], _F32),
+            buf(thr2sq[s:e], _F32), *pairs, d_out)
+        cl.enqueue_copy(rt.queue, cand[s:e], d_out)
     return cand
 
 

@@ -88,6 +88,9 @@ def classify_sortcluster(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
     """
     n = len(X)
     k, m, D = components.shape
+    if m == 0:                                   # a zero row spans nothing: same distances
+        components = np.zeros((k, 1, D))
+        m = 1
     gamma = error_scale(D, m)
     stats = ClassifyStats()
     previous = np.asarray(previous, dtype=np.int64)

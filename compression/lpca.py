@@ -69,8 +69,10 @@ class LPCA:
         is resolved by ``pyclrender.device.get_runtime``).
     sortmeans_reading : {"R2", "R1"}, default="R2"
         R1 = exact k-means++ accelerated by the triangle inequality (the same seeds as
-        "kmeans++"); R2 = k-means++ seeds refined by sort-means k-means. R2 is the default: it
-        reached a lower final objective in the synthetic benchmark (see bench.py).
+        "kmeans++"); R2 = k-means++ seeds refined by sort-means k-means. R2 is the default:
+        over 5 seeds on the synthetic benchmark (N=20000, k=32) its mean final phi_var was
+        0.08050 against R1's 0.08090 at D=256, n=8 (lower minimum and maximum too) and equal
+        (0.07438 both) at D=64, n=6, in fewer LPCA iterations; its seeding costs more time.
 
     Attributes
     ----------

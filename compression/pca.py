@@ -39,13 +39,15 @@ def principal_subspace(P: np.ndarray, m: int, rel_tol: float = 1e-10) -> tuple:
     if not lam_max > 0:
         return mean, basis, 0
     keep = int(np.count_nonzero(lam[:m_max] > rel_tol * lam_max))
+    if keep == 0:
+        return mean, basis, 0
     if dirs is None:
         dirs = (B.T @ V[:, :keep]).T                     # U = B^T v / sigma, re-normalised below
     else:
         dirs = dirs[:keep]
     # Re-orthonormalise (the Gram route loses a little orthogonality), then fix each sign so the
     # largest-magnitude entry is positive (svd_flip style): the same input gives the same basis.
-    Q, _ = np.linalg.qr(dirs[:keep].T)
+    Q, _ = np.linalg.qr(dirs.T)
     Q = Q.T
     big = np.argmax(np.abs(Q), axis=1)
     Q *= np.sign(Q[np.arange(keep), big])[:, None]

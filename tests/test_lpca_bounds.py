@@ -117,6 +117,8 @@ def test_kernel_independent_of_batch_and_work_group(rt, local_size):
     parts = [bound_scan_device(rt, labels[s], c32[s], t1[s], t2[s], pq)
              for s in (slice(0, h), slice(h, n))]
     np.testing.assert_array_equal(whole, np.concatenate(parts))
+    np.testing.assert_array_equal(whole, bound_scan_device(rt, labels, c32, t1, t2, pq,
+                                                           max_rows=37))
 
 
 def test_kernel_empty_batch_is_noop(rt):
@@ -161,3 +163,17 @@ def test_near_ties_give_identical_labels_in_both_strategies(rt):
             sc, stats_s = classify_sortcluster(X, x_sq, means, comps, previous, device)
             np.testing.assert_array_equal(sc, brute)
     assert stats_b.canonical > 0 and stats_s.canonical > 0
+
+
+def test_subspaces_of_dimension_zero_classify_like_brute(rt):
+    """m = 0 (plain nearest means) is padded with a zero row on the device: same labels."""
+    from pyclrender.compression.classify import classify_brute, classify_sortcluster
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(150, 5)) + rng.integers(0, 3, size=(150, 1)) * 2.0
+    means = X[:6] + 0.1
+    comps = np.zeros((6, 0, 5))
+    x_sq = np.einsum("ij,ij->i", X, X)
+    want, _ = classify_brute(X, x_sq, means, comps)
+    got, stats = classify_sortcluster(X, x_sq, means, comps, rng.integers(6, size=150), rt)
+    np.testing.assert_array_equal(got, want)
+    assert stats.skipped > 0
