@@ -37,6 +37,9 @@ def register(sub, add_device_option) -> None:
     y.add_argument("--json", action="store_true")
     y.set_defaults(run=run_rays)
 
+    from . import bench_glossy
+    bench_glossy.add_parser(bsub, add_device_option)
+
 
 def shared_data(*parts: str):
     """A file of ../shared/data beside the project root: from the working directory, else from
