@@ -25,10 +25,13 @@ from pyclrender.scene.errors import SceneError
 
 
 def _tiny(rt):
-    """Arguments small enough for Oclgrind (a few dozen work items)."""
+    """Arguments small enough for Oclgrind (a few dozen work items; MC only there: the caches'
+    kernels have their own Oclgrind tests)."""
     if rt.oclgrind:
-        return {"size": 8, "budgets": [0.05], "reference_rays": 4, "reference_spp": 1}
-    return {"size": 16, "budgets": [0.05, 0.1], "reference_rays": 64, "reference_spp": 2}
+        return {"size": 8, "budgets": [0.05], "reference_rays": 4, "reference_spp": 1,
+                "methods": ("mc", *[m for m in PLANNED_METHODS if m not in REGISTRY])}
+    return {"size": 16, "budgets": [0.05, 0.1], "reference_rays": 64, "reference_spp": 2,
+            "methods": PLANNED_METHODS}
 
 
 def _read_csv(path):
@@ -42,10 +45,10 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     a = _tiny(rt)
     messages = []
     rows = bench_glossy(rt, "gloss-ladder", a["budgets"], tmp_path / "out",
-                        methods=PLANNED_METHODS, size=a["size"], seed=1,
+                        methods=a["methods"], size=a["size"], seed=1,
                         progress=messages.append, cache_dir=tmp_path / "cache",
                         reference_rays=a["reference_rays"], reference_spp=a["reference_spp"])
-    ran = [m for m in PLANNED_METHODS if m in REGISTRY]
+    ran = [m for m in a["methods"] if m in REGISTRY]
     out = tmp_path / "out"
     header, csv_rows = _read_csv(out / "glossy.csv")
     assert tuple(header) == COLUMNS
@@ -57,7 +60,7 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
         assert all(math.isfinite(r[k]) and r[k] >= 0
                    for k in ("relmse_glossy", "rmse_glossy", "relmse_beauty"))
     summary = json.loads((out / "summary.json").read_text())
-    for m in PLANNED_METHODS:
+    for m in a["methods"]:
         if m not in REGISTRY:  # reported as skipped, never faked
             assert m in summary["skipped"] and any(m in msg and "skipped" in msg
                                                    for msg in messages)
@@ -164,15 +167,33 @@ def test_bad_budgets_are_refused(budgets):
         check_budgets(budgets)
 
 
-def test_bad_methods_and_sizes_are_refused(tmp_path):
+def test_unregistered_methods_are_skipped_and_unknown_ones_refused(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="unknown glossy method 'mcc'"):
         split_methods(["mc", "mcc"])
-    missing = [m for m in PLANNED_METHODS if m not in REGISTRY]
-    if missing:
-        runnable, skipped = split_methods(["mc", *missing])
-        assert runnable == ["mc"] and set(skipped) == set(missing)
-        with pytest.raises(ValueError, match="none is registered"):
-            split_methods(missing)
+    for m in ("shrc", "sdrc"):
+        monkeypatch.delitem(REGISTRY, m, raising=False)
+    runnable, skipped = split_methods(["mc", "shrc", "sdrc"])
+    assert runnable == ["mc"] and set(skipped) == {"shrc", "sdrc"}
+    assert all("not registered" in why for why in skipped.values())
+    with pytest.raises(ValueError, match="none is registered"):
+        split_methods(["sdrc"])
+
+
+def test_harness_reports_an_unregistered_method_as_skipped(rt, tmp_path, monkeypatch):
+    if rt.oclgrind:
+        pytest.skip("the harness on Oclgrind is covered above; this is bookkeeping")
+    monkeypatch.delitem(REGISTRY, "sdrc", raising=False)
+    messages = []
+    rows = bench_glossy(rt, "gloss-ladder", [0.05], tmp_path, methods=["mc", "sdrc"], size=8,
+                        progress=messages.append, cache_dir=tmp_path / "c", reference_rays=8,
+                        reference_spp=1)
+    assert [r["method"] for r in rows] == ["mc"]
+    assert "sdrc" in json.loads((tmp_path / "summary.json").read_text())["skipped"]
+    assert any("sdrc" in msg and "skipped" in msg for msg in messages)
+    assert not list(tmp_path.glob("sdrc_*.exr"))
+
+
+def test_bad_sizes_are_refused(tmp_path):
     for size in (0, 3, 5000, 2.5):
         with pytest.raises(ValueError, match="size"):
             bench_glossy(None, "chess", [1], tmp_path, size=size, methods=["mc"])

@@ -5,9 +5,10 @@ Protocol (one run, one machine, fixed seeds):
    (:mod:`.glossy_reference`, cached on disk).
 2. Per method: a warm-up call (program builds), then calibration runs at growing effort fit a
    linear cost model t = a + b * effort (relative least squares).
-3. Per budget and method: the effort the model predicts for the budget, one timed run (its wall
-   time is ``time_s``, record creation included, reported as measured even when it overshoots),
-   and the point is added to the model for the next budget.
+3. Per budget and method: the effort the model predicts for the budget and a timed run (its wall
+   time is ``time_s``, record creation included), whose point is added to the model; a run more
+   than RETRY_TOLERANCE off its budget is redone once at the refitted effort, and the last run is
+   reported as measured, even when it still misses the budget.
 
 Errors, over the pixels whose material has a glossy lobe (the others carry no glossy term):
 - ``relmse_glossy`` = mean((x - ref)^2 / (ref^2 + eps)) over pixels and channels, with
@@ -46,6 +47,10 @@ MATERIAL_COLUMNS = ("scene", "method", "budget_s", "material", "lobe", "exponent
 EPS_REL = 1e-2
 PLANNED_METHODS = ("mc", "shrc", "sdrc")   # the issue's methods: skipped until registered
 MAX_BUDGET_S = 3600.0
+# A run off its budget by more than this fraction is redone once at the effort the updated cost
+# model predicts (caches' cost is not linear in effort); the discarded attempt is in the summary.
+RETRY_TOLERANCE = 0.3
+MAX_ATTEMPTS = 2
 SIZE_RANGE = (4, 2048)
 QUICK = {"budgets": (0.25, 0.5, 1.0), "size": 40, "ref_factor": 8, "ref_min": 128, "spp": 16}
 FULL = {"budgets": (1.0, 2.0, 4.0, 8.0), "size": 128, "ref_factor": 16, "ref_min": 512, "spp": 64}
@@ -230,7 +235,8 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
             return time.perf_counter() - t0
         return run
 
-    for m in dict.fromkeys(["mc", *runnable]):  # MC's cost also sizes the reference
+    sizing = [] if reference_rays else ["mc"]   # MC's cost sizes the reference
+    for m in dict.fromkeys([*sizing, *runnable]):
         objects[m] = get_method(m)
         say(f"calibrating {m}")
         models[m] = calibrate(timer(objects[m]), cal_target)
@@ -246,11 +252,16 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
     rows, mat_rows, runs, images, errors = [], [], [], {}, {}
     for budget in budgets:
         for m in runnable:
-            effort = models[m].effort_for(budget)
-            t0 = time.perf_counter()
-            res = objects[m].estimate(dscene, gbuf, effort, seed)
-            wall = time.perf_counter() - t0
-            models[m].add(effort, wall)
+            attempts = []
+            for _ in range(MAX_ATTEMPTS):
+                effort = models[m].effort_for(budget)
+                t0 = time.perf_counter()
+                res = objects[m].estimate(dscene, gbuf, effort, seed)
+                wall = time.perf_counter() - t0
+                models[m].add(effort, wall)
+                attempts.append({"effort": effort, "time_s": wall})
+                if abs(wall / budget - 1) <= RETRY_TOLERANCE or effort <= models[m].min_effort:
+                    break
             img = np.asarray(res.image, np.float32)
             beauty = shared + img
             row = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": wall,
@@ -267,6 +278,7 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
             meta.update({f"param.{k}": v for k, v in res.parameters.items()})
             write_exr(exr, {"glossy": img, "beauty": beauty}, meta)
             runs.append({"method": m, "budget_s": budget, "effort": effort, "time_s": wall,
+                         "attempts": attempts,
                          "method_seconds": res.seconds, "parameters": res.parameters,
                          "nonfinite_pixels": int((~np.isfinite(img)).any(axis=2).sum()),
                          "exr": exr.name})

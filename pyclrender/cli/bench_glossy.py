@@ -100,8 +100,22 @@ def run(args) -> int:
           f"reference noise floor {ref['noise_floor_relmse_glossy']:.3g}")
     print(format_table(rows, SUMMARY_COLUMNS), end="")
     for r in summary["runs"]:
-        params = ", ".join(f"{k}={v}" for k, v in sorted(r["parameters"].items()))
+        params = ", ".join(f"{k}={v}" if not isinstance(v, (dict, list)) else
+                           f"{k}=({len(v)} entries, see summary.json)"
+                           for k, v in sorted(r["parameters"].items()))
         print(f"  {r['method']} at {r['budget_s']:g} s: effort {r['effort']:.4g} ({params})")
+    top = max(summary["budgets_s"])
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    table = {}
+    for r in summary["material_rows"]:
+        if r["budget_s"] == top:
+            param = f"n={r['exponent']:g}" if r["lobe"] == "phong" else f"alpha={r['alpha']:g}"
+            table.setdefault(r["material"], {"material": r["material"], "lobe": r["lobe"],
+                                             "parameter": param})[r["method"]] = r["relmse_glossy"]
+    if table:
+        print(f"relMSE of the glossy term per material at {top:g} s:")
+        print(format_table(list(table.values()), ("material", "lobe", "parameter", *methods)),
+              end="")
     for m, reason in summary["skipped"].items():
         print(f"  skipped {m}: {reason}")
     print(f"wrote {out}/glossy.csv, glossy_materials.csv, glossy.png, crops.png, summary.json "
