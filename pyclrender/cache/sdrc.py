@@ -67,7 +67,7 @@ def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_de
     n = len(dirs)
     if n == 0:
         return np.zeros((0, 3)), np.zeros(0), 0
-    k = -n % 4096
+    k = 0 if dscene.rt.oclgrind else -n % 4096  # the simulator compiles once; pads cost there
     lo, hi = (np.asarray(b, np.float64) for b in dscene.scene.bounds())
     away = np.full((k, 3), 1.0 / np.sqrt(3.0))
     pads = (np.tile(hi + (hi - lo) + 1.0, (k, 1)), away, away, np.zeros(k), np.zeros(k))
@@ -186,6 +186,7 @@ class _SDRCRun:
         self.traced = np.zeros(len(self.pixels), np.int64)  # rays traced per record
         self.n_records = 0
         self.traced_by = {}
+        self.pairs = 0
 
     def _trace(self, origins, normals, dirs, ids, samples, kind: str):
         L, t, rays = trace_padded(self.ds, origins, normals, dirs, ids, samples,
