@@ -18,8 +18,10 @@ Errors, over the pixels whose material has a glossy lobe (the others carry no gl
   by the method's glossy term, B - G_ref + G_method, compared with B (eps from B likewise). Every
   method thus shares one non-glossy part, and the beauty error isolates the glossy term, weighted
   by how much it matters in the image.
-The reference's own noise is estimated from its two halves and reported as ``noise_floor`` in the
-summary: measured relMSEs near it are limited by the reference, not the method.
+The reference's own noise is estimated from its two halves and reported in summary.json as
+``reference.noise_floor_relmse_glossy``: measured relMSEs near it are limited by the reference, not
+the method. ``reference.pt_glossy_over_reference_mean`` compares the path tracer's glossy layer
+with the MC reference (about 1; lower at small sizes, where pixel-averaged silhouettes dilute it).
 """
 from __future__ import annotations
 
@@ -161,6 +163,22 @@ def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6)
     return model
 
 
+def _timed_run(method, model: CostModel, budget: float, dscene, gbuf, seed: int) -> tuple:
+    """(result, effort, seconds, attempts) of the run at the effort ``model`` predicts for
+    ``budget``, redone once at the refitted effort when it misses by more than RETRY_TOLERANCE."""
+    attempts = []
+    for _ in range(MAX_ATTEMPTS):
+        effort = model.effort_for(budget)
+        t0 = time.perf_counter()
+        res = method.estimate(dscene, gbuf, effort, seed)
+        wall = time.perf_counter() - t0
+        model.add(effort, wall)
+        attempts.append({"effort": effort, "time_s": wall})
+        if abs(wall / budget - 1) <= RETRY_TOLERANCE or effort <= model.min_effort:
+            break
+    return res, effort, wall, attempts
+
+
 def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps) -> list:
     rows = []
     mat = gbuf.material.reshape(gbuf.height, gbuf.width)
@@ -252,16 +270,8 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
     rows, mat_rows, runs, images, errors = [], [], [], {}, {}
     for budget in budgets:
         for m in runnable:
-            attempts = []
-            for _ in range(MAX_ATTEMPTS):
-                effort = models[m].effort_for(budget)
-                t0 = time.perf_counter()
-                res = objects[m].estimate(dscene, gbuf, effort, seed)
-                wall = time.perf_counter() - t0
-                models[m].add(effort, wall)
-                attempts.append({"effort": effort, "time_s": wall})
-                if abs(wall / budget - 1) <= RETRY_TOLERANCE or effort <= models[m].min_effort:
-                    break
+            res, effort, wall, attempts = _timed_run(objects[m], models[m], budget, dscene,
+                                                     gbuf, seed)
             img = np.asarray(res.image, np.float32)
             beauty = shared + img
             row = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": wall,
