@@ -65,6 +65,24 @@ def neighbour_pairs(points: np.ndarray, centres: np.ndarray, max_distance: float
     return m["i"][order].astype(np.int64), m["j"][order].astype(np.int64), m["v"][order]
 
 
+def ball_pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple:
+    """All (i, k, |points[i] - centres[k]|) with distance <= radii[k], sorted by (i, k): one
+    radius search per centre, so a few large radii do not inflate every search."""
+    radii = np.asarray(radii, np.float64)
+    e = np.zeros(0, np.int64)
+    if len(points) == 0 or len(centres) == 0:
+        return e, e, np.zeros(0)
+    lists = cKDTree(points).query_ball_point(centres, radii, return_sorted=False)
+    counts = np.fromiter((len(x) for x in lists), np.int64, len(lists))
+    if counts.sum() == 0:
+        return e, e, np.zeros(0)
+    i = np.concatenate([np.asarray(x, np.int64) for x in lists if len(x)])
+    k = np.repeat(np.arange(len(centres)), counts)
+    order = np.lexsort((k, i))
+    i, k = i[order], k[order]
+    return i, k, np.linalg.norm(np.asarray(points)[i] - np.asarray(centres)[k], axis=1)
+
+
 @dataclass
 class WeightRule:
     """Parameters of the record weights (see the module docstring)."""
@@ -96,9 +114,7 @@ def contributions(points, normals, rec_pos, rec_nrm, rec_radius,
                   rule: WeightRule = WeightRule()) -> tuple:
     """Records with a positive weight at each point: (point index, record index, weight)."""
     rec_radius = np.asarray(rec_radius, np.float64)
-    if len(rec_radius) == 0:
-        return neighbour_pairs(points, rec_pos, 0.0)
-    i, k, _ = neighbour_pairs(points, rec_pos, float(rec_radius.max()))
+    i, k, _ = ball_pairs(points, rec_pos, rec_radius)
     w = record_weights(np.asarray(points)[i], np.asarray(normals)[i], np.asarray(rec_pos)[k],
                        np.asarray(rec_nrm)[k], rec_radius[k], rule)
     keep = w > 0
@@ -130,7 +146,7 @@ def clamp_radii(positions: np.ndarray, radii: np.ndarray, max_iter: int = 64) ->
     if len(r) < 2:
         return r
     for _ in range(max_iter):
-        i, j, d = neighbour_pairs(positions, positions, float(r.max()))
+        j, i, d = ball_pairs(positions, positions, r)  # j within R_i of i
         off = i != j
         i, j, d = i[off], j[off], d[off]
         bound = np.full(len(r), np.inf)

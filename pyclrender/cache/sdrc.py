@@ -32,7 +32,7 @@ from .records import (WeightRule, contributions, harmonic_mean_distance, lobe_wi
                       phong_equivalent_exponent, pixel_footprint, place_records,
                       point_priorities, strongest)
 from .sdrc_lobe import derived_seed, glossy_pixels, sample_lobes
-from .sdrc_ltree import LTreeStore, octahedral_cells
+from .sdrc_ltree import LTreeStore, cell_keys, octahedral_cells
 
 MAX_SAMPLES_PER_PIXEL = 4096
 _FALLBACK_ID = 1 << 31  # ray stream ids of pixel fallbacks, apart from record ids
@@ -93,12 +93,17 @@ class SDRC:
     Parameters
     ----------
     samples_per_effort : float, default 8
-        Lobe samples per pixel per unit of effort.
+        Directional resolution M of the cache per unit of effort: the tolerance is set as if
+        each pixel drew M lobe samples, and records are seeded with M.
+    oversampling : int, default 1
+        Pixels shade with N = oversampling * M lobe samples (more directions per pixel for
+        the same tolerance; on gloss-ladder at 128 x 64 it did not pay per ray, so off).
     tolerance : float, default 1.0
-        kappa of the angular tolerance alpha_j = kappa sqrt(Omega_j / pi).
+        kappa of the angular tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
+        1 / (M pdf_j).
     radius_scale : float, default 0.5
         a in R = a d_hm min(1, sigma_f).
-    r_min_px, r_max_px : float, default 1.5 and 32
+    r_min_px, r_max_px : float, default 1.5 and 16
         Radius bounds in pixel footprints at the record.
     coverage : float, default 0.5
         A pixel needs this weight sum, else a record is made there.
@@ -117,13 +122,15 @@ class SDRC:
 
     name = "sdrc"
 
-    def __init__(self, samples_per_effort: float = 8.0, tolerance: float = 1.0,
-                 radius_scale: float = 0.5, r_min_px: float = 1.5, r_max_px: float = 32.0,
+    def __init__(self, samples_per_effort: float = 8.0, oversampling: int = 1,
+                 tolerance: float = 1.0,
+                 radius_scale: float = 0.5, r_min_px: float = 1.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None, max_depth: int = DEFAULT_MAX_DEPTH):
         self.samples_per_effort = samples_per_effort
+        self.oversampling = oversampling
         self.tolerance = tolerance
         self.radius_scale = radius_scale
         self.r_min_px = r_min_px
@@ -140,7 +147,7 @@ class SDRC:
         for name in ("samples_per_effort", "tolerance", "radius_scale", "r_min_px", "r_max_px",
                      "coverage", "normal_deg"):
             _positive(name, getattr(self, name))
-        for name in ("waves", "max_depth", "max_records_per_pixel"):
+        for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             _positive(name, getattr(self, name), integer=True)
         for name in ("max_samples_per_record", "max_total_samples"):
             _positive(name, getattr(self, name), integer=True, allow_none=True)
@@ -148,8 +155,12 @@ class SDRC:
             raise ValueError(f"r_min_px ({self.r_min_px}) must not exceed r_max_px "
                              f"({self.r_max_px})")
 
+    def resolution(self, effort: float) -> int:
+        """M, the cache's directional resolution (seed rays per record) for ``effort``."""
+        return max(1, int(round(self.samples_per_effort * check_effort(effort))))
+
     def samples_per_pixel(self, effort: float) -> int:
-        n = max(1, int(round(self.samples_per_effort * check_effort(effort))))
+        n = self.resolution(effort) * int(self.oversampling)
         if n > MAX_SAMPLES_PER_PIXEL:
             raise ValueError(f"effort {effort!r} asks for {n} samples per pixel, more than "
                              f"{MAX_SAMPLES_PER_PIXEL}; use a smaller effort")
@@ -159,7 +170,7 @@ class SDRC:
         self._check()
         n_dirs = self.samples_per_pixel(effort)
         t0 = time.perf_counter()
-        run = _SDRCRun(self, dscene, gbuf, n_dirs, seed)
+        run = _SDRCRun(self, dscene, gbuf, n_dirs, self.resolution(effort), seed)
         image = run.render()
         seconds = time.perf_counter() - t0
         return GlossyResult("sdrc", image.reshape(gbuf.height, gbuf.width, 3).astype(np.float32),
@@ -172,8 +183,9 @@ class SDRC:
 class _SDRCRun:
     """One estimate: the state of the cache while it is built and used."""
 
-    def __init__(self, opts: SDRC, dscene, gbuf, n_dirs: int, seed: int):
+    def __init__(self, opts: SDRC, dscene, gbuf, n_dirs: int, resolution: int, seed: int):
         self.o, self.ds, self.g, self.n_dirs, self.seed = opts, dscene, gbuf, n_dirs, seed
+        self.m = resolution
         self.scene = dscene.scene
         self.mat_records = self.scene.material_records()
         self.pixels = np.flatnonzero(glossy_pixels(self.mat_records, gbuf))
@@ -230,6 +242,8 @@ class _SDRCRun:
         k = self.n_records + np.arange(len(idx))
         self.n_records += len(idx)
         pair, row = expand_pairs(np.arange(len(idx)), self.start[idx], self.count[idx])
+        first = self.s.slot[row] < self.m  # the first M of the pixel's samples seed it
+        pair, row = pair[first], row[first]
         rec = k[pair]
         P = self.pixels
         p = self.g.position[P[idx]][pair]
@@ -256,15 +270,15 @@ class _SDRCRun:
         d = S.direction[row]
         up = np.einsum("ij,ij->i", d, self.rec_ng[k]) > 1e-4
         pair, row, k, w, d = pair[up], row[up], k[up], w[up], d[up]
-        alpha = np.minimum(0.5, self.o.tolerance * np.sqrt(1.0 / (n * S.pdf[row] * np.pi)))
+        alpha = np.minimum(0.5, self.o.tolerance * np.sqrt(1.0 / (self.m * S.pdf[row] * np.pi)))
         idx, ang = self.store.nearest(k, d)
         hit = ang <= alpha
         value = np.zeros((len(k), 3))
         value[hit] = self.store.radiance[idx[hit]]
         miss = np.flatnonzero(~hit)
         if len(miss):
-            key = np.column_stack([k[miss], octahedral_cells(d[miss], alpha[miss])])
-            _, rep, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            key = cell_keys(k[miss], octahedral_cells(d[miss], alpha[miss]))
+            _, rep, inv = np.unique(key, return_index=True, return_inverse=True)
             rep = miss[rep]
             kr = k[rep]
             samples = self.traced[kr] + rank_within(kr)
@@ -306,7 +320,8 @@ class _SDRCRun:
                            "radius_factor": round(self.o.radius_scale * min(1, self.sigma[mi]), 5),
                            "records": int((rec_mat == mi).sum()),
                            "mean_radius": float(r.mean()) if len(r) else 0.0}
-        return {"samples_per_pixel": self.n_dirs, "tolerance": self.o.tolerance,
+        return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
+                "tolerance": self.o.tolerance,
                 "radius_scale": self.o.radius_scale, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
                 "max_total_samples": self.o.max_total_samples,

@@ -30,7 +30,7 @@ def octahedral_cells(dirs: np.ndarray, alpha: np.ndarray) -> np.ndarray:
 
     Returns int64 (n, 3): (level, iu, iv). The octahedral map sends the sphere's 4 pi sr onto
     the square [-1, 1]^2 (about pi sr per unit area), so a cell of side alpha / sqrt(pi) spans
-    about alpha; levels are powers of two so equal tolerances share cells.
+    about alpha; levels are powers of two so equal tolerances share cells (at most 2^16 a side).
     """
     d = np.asarray(dirs, np.float64)
     d = d / np.abs(d).sum(axis=1, keepdims=True)
@@ -39,11 +39,19 @@ def octahedral_cells(dirs: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     u[low] = (1 - np.abs(d[low, 1])) * np.where(d[low, 0] >= 0, 1.0, -1.0)
     v[low] = (1 - np.abs(d[low, 0])) * np.where(d[low, 1] >= 0, 1.0, -1.0)
     h = np.maximum(np.asarray(alpha, np.float64), 1e-6) / np.sqrt(np.pi)
-    level = np.clip(np.ceil(np.log2(2.0 / h)), 0, 24).astype(np.int64)
+    level = np.clip(np.ceil(np.log2(2.0 / h)), 0, 16).astype(np.int64)
     cells = 2.0 ** level
     iu = np.minimum(np.floor((u + 1) / 2 * cells), cells - 1).astype(np.int64)
     iv = np.minimum(np.floor((v + 1) / 2 * cells), cells - 1).astype(np.int64)
     return np.stack([level, iu, iv], axis=1)
+
+
+def cell_keys(record: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """One int64 per (record, level, iu, iv): 26 + 5 + 16 + 16 bits."""
+    record = np.asarray(record, np.int64)
+    if len(record) and record.max() >= 1 << 26:
+        raise ValueError(f"record ids must be below 2**26, got {record.max()}")
+    return (record << 37) | (cells[:, 0] << 32) | (cells[:, 1] << 16) | cells[:, 2]
 
 
 class LTreeStore:
