@@ -40,6 +40,18 @@ def register(sub, add_device_option) -> None:
     from . import bench_glossy
     bench_glossy.add_parser(bsub, add_device_option)
 
+    c = bsub.add_parser("lpca", help="SortCluster-LPCA vs brute force, and seeding")
+    add_device_option(c)
+    c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
+    c.add_argument("--components", type=int, default=6, help="n (default 6)")
+    c.add_argument("--seeds", type=int, default=5, help="seeds per init in seeding.csv")
+    c.add_argument("--quick", action="store_true", help="a small synthetic set only")
+    c.add_argument("--no-device", action="store_true",
+                   help="numpy bounds instead of the OpenCL kernel")
+    c.add_argument("--out", metavar="DIR", help="write DIR/lpca.csv and DIR/seeding.csv")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(run=run_lpca)
+
 
 def shared_data(*parts: str):
     """A file of ../shared/data beside the project root: from the working directory, else from
@@ -126,3 +138,35 @@ def run_rays(args) -> int:
     return _report(rows, COLUMNS, args, "rays",
                    f"bench rays on {rt.name} vs Embree: {mesh.name}, {args.rays:,} rays a query, "
                    f"median of {args.repeats}")
+
+
+def run_lpca(args) -> int:
+    import sys
+
+    from ..benchmarks.csvout import ensure_dir, format_table, write_csv
+    from ..benchmarks.lpca import LPCA_COLUMNS, SEEDING_COLUMNS, bench_lpca, default_datasets
+    _positive(clusters=args.clusters, components=args.components, seeds=args.seeds)
+    datasets = default_datasets(args.quick)
+    rt = None if args.no_device else get_runtime(args.device)
+    try:
+        lpca, seeding = bench_lpca(rt, datasets, args.clusters, args.components,
+                                   seeds=range(args.seeds),
+                                   progress=lambda m: print(m, file=sys.stderr, flush=True))
+    finally:
+        if rt is not None:
+            rt.close()
+    if args.out:
+        out = Path(ensure_dir(args.out))
+        write_csv(out / "lpca.csv", lpca, LPCA_COLUMNS)
+        write_csv(out / "seeding.csv", seeding, SEEDING_COLUMNS)
+    if args.json:
+        print(json.dumps({"lpca": lpca, "seeding": seeding}, indent=2))
+        return 0
+    where = rt.name if rt is not None else "numpy bounds"
+    print(f"bench lpca ({where}): classification, brute vs SortCluster")
+    print(format_table(lpca, LPCA_COLUMNS), end="")
+    print("seeding (final phi per seed)")
+    print(format_table(seeding, SEEDING_COLUMNS), end="")
+    if args.out:
+        print(f"wrote {out / 'lpca.csv'} and {out / 'seeding.csv'}")
+    return 0
