@@ -78,3 +78,14 @@ def test_bench_render_writes_csv(tmp_path, capsys):
                  "pocl", "--out", str(tmp_path)]) == 0
     lines = (tmp_path / "render.csv").read_text().splitlines()
     assert lines[0].startswith("scene,width,height") and len(lines) == 4
+
+
+def test_bench_lpca_writes_both_tables(tmp_path, capsys):
+    assert main(["bench", "lpca", "--vectors", "300", "--dim", "12", "--clusters", "4",
+                 "--components", "2", "--seeds", "2", "--device", "pocl",
+                 "--out", str(tmp_path)]) == 0
+    lpca = (tmp_path / "lpca.csv").read_text().splitlines()
+    seeding = (tmp_path / "seeding.csv").read_text().splitlines()
+    assert lpca[0] == ("dataset,vectors,dim,k,n,init,brute_s,sortcluster_s,speedup,"
+                       "skipped_fraction,pca_s,iterations,phi")
+    assert len(lpca) == 5 and len(seeding) == 1 + 4 * 2

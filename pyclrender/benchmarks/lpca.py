@@ -34,7 +34,8 @@ def bench_lpca(rt: Optional[Runtime], datasets: Iterable[tuple], n_clusters: int
     return lpca, seeding
 
 
-def default_datasets(quick: bool) -> list:
+def default_datasets(quick: bool, vectors: int = 20000, dim: int = 128) -> list:
+    """The synthetic set: 32 overlapping 6-dimensional subspaces (4000 x 64 when quick)."""
     if quick:
-        return [synthetic_dataset(n_samples=4000, n_features=64, n_clusters=16, n_components=4)]
-    return [synthetic_dataset()]
+        vectors, dim = 4000, 64
+    return [synthetic_dataset(n_samples=vectors, n_features=dim)]

@@ -45,7 +45,9 @@ def register(sub, add_device_option) -> None:
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
     c.add_argument("--components", type=int, default=6, help="n (default 6)")
     c.add_argument("--seeds", type=int, default=5, help="seeds per init in seeding.csv")
-    c.add_argument("--quick", action="store_true", help="a small synthetic set only")
+    c.add_argument("--vectors", type=int, default=20000, help="synthetic set size (default 20000)")
+    c.add_argument("--dim", type=int, default=128, help="synthetic set dimension (default 128)")
+    c.add_argument("--quick", action="store_true", help="a small synthetic set (4000 x 64)")
     c.add_argument("--no-device", action="store_true",
                    help="numpy bounds instead of the OpenCL kernel")
     c.add_argument("--out", metavar="DIR", help="write DIR/lpca.csv and DIR/seeding.csv")
@@ -145,8 +147,9 @@ def run_lpca(args) -> int:
 
     from ..benchmarks.csvout import ensure_dir, format_table, write_csv
     from ..benchmarks.lpca import LPCA_COLUMNS, SEEDING_COLUMNS, bench_lpca, default_datasets
-    _positive(clusters=args.clusters, components=args.components, seeds=args.seeds)
-    datasets = default_datasets(args.quick)
+    _positive(clusters=args.clusters, components=args.components, seeds=args.seeds,
+              vectors=args.vectors, dim=args.dim)
+    datasets = default_datasets(args.quick, args.vectors, args.dim)
     rt = None if args.no_device else get_runtime(args.device)
     try:
         lpca, seeding = bench_lpca(rt, datasets, args.clusters, args.components,
