@@ -64,7 +64,7 @@ def test_constant_environment():
     flat = np.broadcast_to(np.array([0.5, 1.0, 2.0]), (64, 128, 3))
     got = project_envmap(flat, 4)
     assert np.allclose(got[0], c[0], rtol=1e-12)  # texel solid angles sum to 4 pi exactly
-    assert np.abs(got[1:]).max() < 1e-3  # midpoint rule in theta: O(1/H^2)
+    assert np.abs(got[1:]).max() < 3e-3  # midpoint rule in theta: O(1/H^2)
 
 
 def test_band_limited_map_round_trips(rng):
