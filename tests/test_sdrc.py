@@ -135,6 +135,9 @@ def test_furnace_through_sdrc_and_mc(rt, material):
     assert np.all(np.isfinite(sd)) and sd.min() >= 0
     if rt.oclgrind:
         return
+    # the paper's policy (a miss traced in every record) through the same furnace
+    sd_all = SDRC(miss_policy="all").estimate(ds, g, 4, seed=2).image.reshape(-1, 3)
+    assert sd_all[on, 0].mean() == pytest.approx(want[on].mean(), rel=0.03)
     mc = glossy_mc(ds, g, 256, seed=1).image.reshape(-1, 3)
     assert on.sum() > 100
     # MC first: the box is a furnace to within the ball's share of the walls' view (< 2%)
@@ -206,10 +209,13 @@ def test_sdrc_under_a_tiny_memory_cap_still_renders_correctly(rt):
     assert relmse(img, ref, mask) < 1.5 * relmse(free.image, ref, mask) + 0.01
 
 
-def test_caching_near_corners_leaks_no_more_than_the_stated_bound(rt):
-    """Glossy pixels within 0.2 of the floor in cornell-glossy (the sphere and the box touch
-    it): the cached estimate's crop mean stays within 10% of MC's (light leaking through the
-    contact would raise it)."""
+@pytest.mark.parametrize("method", ["sdrc", "shrc"])
+def test_caching_near_corners_leaks_no_more_than_the_stated_bound(rt, method):
+    """Glossy pixels within 0.2 of the floor in cornell-glossy (the Phong sphere and the GGX
+    box touch it; SHRC caches the box and hands the Phong-120 sphere to MC): the cached
+    estimate's crop mean exceeds MC's by at most 10% (light leaking through the contact would
+    raise it) and no crop pixel is black. Bias the other way is bounded too: 10% for SDRC,
+    20% for SHRC, whose order-7 records of the box measured 14% darker there."""
     if rt.oclgrind:
         pytest.skip("too slow on Oclgrind")
     scene = load_scene("cornell-glossy").with_resolution(40, 40)
@@ -217,9 +223,12 @@ def test_caching_near_corners_leaks_no_more_than_the_stated_bound(rt):
     g = compute_gbuffer(ds)
     crop = glossy_pixels(scene.material_records(), g) & (g.position[:, 1] < -0.8)
     assert crop.sum() > 30
-    ref = glossy_mc(ds, g, 1024, seed=8).image.reshape(-1, 3)[crop].mean(0)
-    got = SDRC().estimate(ds, g, 4, seed=9).image.reshape(-1, 3)[crop].mean(0)
-    assert np.all(np.abs(got - ref) < 0.10 * ref), (got, ref)
+    ref = glossy_mc(ds, g, 1024, seed=8).image.reshape(-1, 3)[crop]
+    got = get_method(method).estimate(ds, g, 4, seed=9).image.reshape(-1, 3)[crop]
+    low = 0.10 if method == "sdrc" else 0.20
+    assert np.all(got.mean(0) < 1.10 * ref.mean(0)), (got.mean(0), ref.mean(0))
+    assert np.all(got.mean(0) > (1 - low) * ref.mean(0)), (got.mean(0), ref.mean(0))
+    assert np.all(got.max(1) > 0)
 
 
 def test_sdrc_is_deterministic_on_every_device(rt):
@@ -244,7 +253,7 @@ def test_bad_effort_is_a_clear_error(effort):
 
 @pytest.mark.parametrize("option", [{"tolerance": 0}, {"waves": 0}, {"waves": 1.5},
                                     {"max_samples_per_record": 0}, {"radius_scale": -1},
-                                    {"r_min_px": 5, "r_max_px": 2}])
+                                    {"r_min_px": 5, "r_max_px": 2}, {"miss_policy": "some"}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):
         SDRC(**option)._check()

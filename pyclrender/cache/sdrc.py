@@ -98,19 +98,25 @@ class SDRC:
     oversampling : int, default 1
         Pixels shade with N = oversampling * M lobe samples (more directions per pixel for
         the same tolerance; on gloss-ladder at 128 x 64 it did not pay per ray, so off).
-    tolerance : float, default 1.0
+    tolerance : float, default 1.5
         kappa of the angular tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
         1 / (M pdf_j).
     radius_scale : float, default 0.5
         a in R = a d_hm min(1, sigma_f).
-    r_min_px, r_max_px : float, default 1.5 and 16
-        Radius bounds in pixel footprints at the record.
+    r_min_px, r_max_px : float, default 0.5 and 16
+        Radius bounds in pixel footprints at the record. Below one footprint a record serves
+        only its own pixel: on sharp lobes the BRDF-aware radius is that small, and a larger
+        floor turned parallax into visible bias (Phong 1000 on gloss-ladder).
     coverage : float, default 0.5
         A pixel needs this weight sum, else a record is made there.
     normal_deg : float, default 20
         Normal deviation at which a record's weight reaches 0.
     waves : int, default 8
         Interleaved pixel subsets of the directional lazy evaluation.
+    miss_policy : {"best", "all"}, default "best"
+        "all" traces a miss in every contributing record (the paper's lazy evaluation per
+        L-tree); "best" averages the records that hold a sample within tolerance and traces
+        only where none does, in the record of largest weight (at most one ray a direction).
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute (each costs lookups and
         misses).
@@ -123,10 +129,10 @@ class SDRC:
     name = "sdrc"
 
     def __init__(self, samples_per_effort: float = 8.0, oversampling: int = 1,
-                 tolerance: float = 1.0,
-                 radius_scale: float = 0.5, r_min_px: float = 1.5, r_max_px: float = 16.0,
+                 tolerance: float = 1.5,
+                 radius_scale: float = 0.5, r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4,
+                 max_records_per_pixel: int = 4, miss_policy: str = "best",
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None, max_depth: int = DEFAULT_MAX_DEPTH):
         self.samples_per_effort = samples_per_effort
@@ -139,6 +145,7 @@ class SDRC:
         self.normal_deg = normal_deg
         self.waves = waves
         self.max_records_per_pixel = max_records_per_pixel
+        self.miss_policy = miss_policy
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
         self.max_depth = max_depth
@@ -151,6 +158,8 @@ class SDRC:
             _positive(name, getattr(self, name), integer=True)
         for name in ("max_samples_per_record", "max_total_samples"):
             _positive(name, getattr(self, name), integer=True, allow_none=True)
+        if self.miss_policy not in ("best", "all"):
+            raise ValueError(f"miss_policy must be 'best' or 'all', got {self.miss_policy!r}")
         if self.r_min_px > self.r_max_px:
             raise ValueError(f"r_min_px ({self.r_min_px}) must not exceed r_max_px "
                              f"({self.r_max_px})")
@@ -275,7 +284,15 @@ class _SDRCRun:
         hit = ang <= alpha
         value = np.zeros((len(k), 3))
         value[hit] = self.store.radiance[idx[hit]]
-        miss = np.flatnonzero(~hit)
+        use = hit.copy()  # the queries that give a value
+        if self.o.miss_policy == "all":
+            miss = np.flatnonzero(~hit)
+        else:  # "best": a direction no record can answer is traced in its heaviest record only
+            answered = np.bincount(row[hit], minlength=len(S.pixel)) > 0
+            order = np.lexsort((-w, row))
+            first = order[np.r_[True, row[order][1:] != row[order][:-1]]] if len(order) else order
+            miss = np.sort(first[~answered[row[first]]])
+        use[miss] = True
         if len(miss):
             key = cell_keys(k[miss], octahedral_cells(d[miss], alpha[miss]))
             _, rep, inv = np.unique(key, return_index=True, return_inverse=True)
@@ -290,8 +307,8 @@ class _SDRCRun:
         self.queries += len(k)
         num = np.zeros((len(S.pixel), 3))
         den = np.zeros(len(S.pixel))
-        np.add.at(num, row, w[:, None] * value)
-        np.add.at(den, row, w)
+        np.add.at(num, row[use], w[use, None] * value[use])
+        np.add.at(den, row[use], w[use])
         self.peak_bytes = max(self.peak_bytes, self.store.nbytes() + 120 * len(k))
         # this wave's sample rows, and those no record could look up
         rows = np.flatnonzero(np.isin(S.pixel, self.pixels[wave_pixels]))
@@ -321,7 +338,7 @@ class _SDRCRun:
                            "records": int((rec_mat == mi).sum()),
                            "mean_radius": float(r.mean()) if len(r) else 0.0}
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
-                "tolerance": self.o.tolerance,
+                "tolerance": self.o.tolerance, "miss_policy": self.o.miss_policy,
                 "radius_scale": self.o.radius_scale, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
                 "max_total_samples": self.o.max_total_samples,
