@@ -191,6 +191,8 @@ def test_sdrc_converges_along_the_effort_ladder_and_never_leaves_black_pixels(rt
     p = results[1].parameters
     assert set(p["materials"]) == {m.name for m in scene.materials if m.lobe != "none"}
     assert p["materials"]["phong-1000"]["sigma_f"] < p["materials"]["phong-10"]["sigma_f"]
+    tol = [p["materials"][f"phong-{n}"]["median_tolerance_rad"] for n in (10, 100, 1000)]
+    assert tol[0] > tol[1] > tol[2] > 0  # sharper lobes, tighter tolerances
 
 
 def test_sdrc_under_a_tiny_memory_cap_still_renders_correctly(rt):

@@ -189,6 +189,9 @@ def test_shrc_converges_along_the_effort_ladder(rt):
     for effort in (0.25, 1, 4):
         img = SHRC().estimate(ds, g, effort, seed=5).image.reshape(-1, 3)
         assert np.all(np.isfinite(img)) and img.min() >= 0
+        # no cached pixel is left black where the reference is lit (with 16 seed rays a record
+        # the clamp at 0 can still black out a pixel: only from 64 up)
+        assert effort < 1 or np.all(img[cached & (ref.mean(1) > 0.25 * np.median(ref.mean(1)[mask]))].max(1) > 0)
         for key, m in (("cached", cached & mask), ("all", mask)):
             errs[key].append(np.mean(((img - ref) ** 2).mean(1)[m] / (ref.mean(1)[m] ** 2 + 1e-2)))
     for e in errs.values():

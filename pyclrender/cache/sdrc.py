@@ -328,15 +328,21 @@ class _SDRCRun:
         per = {}
         mats = self.g.material[self.pixels] if len(self.pixels) else np.zeros(0, np.int64)
         rec_mat = mats[self.placement.point_index] if self.n_records else mats[:0]
+        alpha = np.zeros(0)
+        if hasattr(self, "s"):
+            alpha = np.minimum(0.5, self.o.tolerance * np.sqrt(1.0 / (self.m * self.s.pdf * np.pi)))
+            row_mat = self.g.material[self.s.pixel]
         for mi in np.unique(mats):
             m = self.scene.materials[mi]
             r = self.placement.radius[rec_mat == mi] if self.n_records else np.zeros(0)
+            a = alpha[row_mat == mi] if len(alpha) else alpha
             per[m.name] = {"lobe": m.lobe, "phong_equivalent_exponent":
                            round(phong_equivalent_exponent(m), 3),
                            "sigma_f": round(float(self.sigma[mi]), 5),
                            "radius_factor": round(self.o.radius_scale * min(1, self.sigma[mi]), 5),
                            "records": int((rec_mat == mi).sum()),
-                           "mean_radius": float(r.mean()) if len(r) else 0.0}
+                           "mean_radius": float(r.mean()) if len(r) else 0.0,
+                           "median_tolerance_rad": float(np.median(a)) if len(a) else 0.0}
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "tolerance": self.o.tolerance, "miss_policy": self.o.miss_policy,
                 "radius_scale": self.o.radius_scale, "waves": self.o.waves,
