@@ -1,5 +1,6 @@
 """What SHRC and SDRC share: a spatial index over record positions, record weights, neighbour
-clamping of validity radii, and record placement in rounds.
+clamping of validity radii, record placement in rounds, lobe widths, and the padded call of the
+batched radiance-sampling kernel that fills records.
 
 Everything works on whole arrays (no per-pixel Python loop) and is deterministic for a seed: the
 order in which points are handed over (tiles, batches) changes nothing, because every decision is
@@ -18,12 +19,44 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..integrators.glossy import radiance_batch
+
+
+def check_positive(name: str, value, integer: bool = False, allow_none: bool = False):
+    """``value`` as a number > 0 (an integer if asked), else a ValueError naming ``name``."""
+    if value is None and allow_none:
+        return None
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not ok or not np.isfinite(value) or value <= 0 or (integer and int(value) != value):
+        kind = "an integer" if integer else "a finite number"
+        raise ValueError(f"{name} must be {kind} > 0, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_depth: int) -> tuple:
+    """radiance_batch with the ray count padded to a multiple of 4096 by rays that start outside
+    the scene and leave it (one ray each, not counted): PoCL compiles a kernel variant per
+    launch shape, and so one shape keeps compilation out of the timings. Returns float64 (L, t)
+    and the rays traced."""
+    n = len(dirs)
+    if n == 0:
+        return np.zeros((0, 3)), np.zeros(0), 0
+    k = 0 if dscene.rt.oclgrind else -n % 4096  # the simulator compiles once; pads cost there
+    lo, hi = (np.asarray(b, np.float64) for b in dscene.scene.bounds())
+    away = np.full((k, 3), 1.0 / np.sqrt(3.0))
+    pads = (np.tile(hi + (hi - lo) + 1.0, (k, 1)), away, away, np.zeros(k), np.zeros(k))
+    arrays = [np.concatenate([np.asarray(a, np.float64), p])
+              for a, p in zip((origins, normals, dirs, ids, samples), pads)]
+    L, t, rays = radiance_batch(dscene, *arrays, seed=seed, max_depth=max_depth)
+    return L[:n].astype(np.float64), t[:n].astype(np.float64), rays - k
+
+
 # Materials whose glossy lobe is wider than this (radians) are treated as diffuse for radii.
 _MAX_WIDTH = 1.0
 
 
 def phong_equivalent_exponent(material) -> float:
-    """Exponent of the Phong lobe as wide as ``material``'s glossy lobe (inf for none).
+    """Exponent of the Phong lobe as wide as ``material``'s glossy lobe (0 for none).
 
     Phong's lobe is ~exp(-n theta^2 / 2) about the mirror direction; Ward's and GGX's are
     ~exp(-theta_h^2 / alpha^2) in the half vector, and theta ~ 2 theta_h, so n ~ 1 / (2 alpha^2).

@@ -10,13 +10,17 @@ the glossy term, batched: records placed in rounds, then directional lazy evalua
    reuse what earlier ones traced). For each lobe sample w_j of a pixel and each record k with
    positive weight whose tangent plane w_j is above, the record's stored sample nearest to w_j
    is reused when within the tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
-   1 / (N pdf_j) the solid angle the sample stands for; the misses are deduplicated per record
-   in octahedral cells of size alpha_j, traced from p_k in one batch (radiance_batch) and stored.
-3. L~(w_j) = sum_k w_k L_k(w_j) / sum_k w_k; L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction
-   that no record can see is traced from the pixel itself, so no pixel is left black.
+   1 / (M pdf_j) the solid angle the sample stands for at the cache's directional resolution M;
+   misses are deduplicated per record in octahedral cells of size alpha_j, traced from p_k in
+   one batch (radiance_batch) and stored. With ``miss_policy="all"`` (the paper) every
+   contributing record traces its misses; with "best" (default) a direction is traced only
+   when no record holds it, in the record of largest weight.
+3. L~(w_j) = sum_k w_k L_k(w_j) / sum_k w_k over the records that gave a value;
+   L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction that no record can see is traced from
+   the pixel itself, so no pixel is left black.
 
-``effort`` sets N = round(samples_per_effort * effort): samples per pixel, and through alpha_j
-the directional density (and so the samples per record) of the cache.
+``effort`` sets M = round(samples_per_effort * effort) (and N = oversampling * M samples per
+pixel): through alpha_j it sets the directional density, so the samples per record, of the cache.
 """
 from __future__ import annotations
 
@@ -25,27 +29,17 @@ from typing import Optional
 
 import numpy as np
 
-from ..integrators.glossy import GlossyResult, radiance_batch
+from ..integrators.glossy import GlossyResult
 from ..integrators.glossy_methods import check_effort
 from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
-from .records import (WeightRule, contributions, harmonic_mean_distance, lobe_width,
+from .records import (WeightRule, check_positive, contributions, lobe_width,
                       phong_equivalent_exponent, pixel_footprint, place_records,
-                      point_priorities, strongest)
+                      point_priorities, strongest, trace_padded)
 from .sdrc_lobe import derived_seed, glossy_pixels, sample_lobes
 from .sdrc_ltree import LTreeStore, cell_keys, octahedral_cells
 
 MAX_SAMPLES_PER_PIXEL = 4096
 _FALLBACK_ID = 1 << 31  # ray stream ids of pixel fallbacks, apart from record ids
-
-
-def _positive(name: str, value, integer: bool = False, allow_none: bool = False):
-    if value is None and allow_none:
-        return None
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not ok or not np.isfinite(value) or value <= 0 or (integer and int(value) != value):
-        kind = "an integer" if integer else "a finite number"
-        raise ValueError(f"{name} must be {kind} > 0, got {value!r}")
-    return int(value) if integer else float(value)
 
 
 def expand_pairs(pair_pixel: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple:
@@ -57,25 +51,6 @@ def expand_pairs(pair_pixel: np.ndarray, start: np.ndarray, count: np.ndarray) -
     pair = np.repeat(np.arange(len(pair_pixel)), c)
     offset = np.arange(len(pair)) - np.repeat(np.cumsum(c) - c, c)
     return pair, start[pair_pixel][pair] + offset
-
-
-def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_depth: int) -> tuple:
-    """radiance_batch with the ray count padded to a multiple of 4096 by rays that start outside
-    the scene and leave it (one ray each, not counted): PoCL compiles a kernel variant per
-    launch shape, and so one shape keeps compilation out of the timings. Returns float64 (L, t)
-    and the rays traced."""
-    n = len(dirs)
-    if n == 0:
-        return np.zeros((0, 3)), np.zeros(0), 0
-    k = 0 if dscene.rt.oclgrind else -n % 4096  # the simulator compiles once; pads cost there
-    lo, hi = (np.asarray(b, np.float64) for b in dscene.scene.bounds())
-    away = np.full((k, 3), 1.0 / np.sqrt(3.0))
-    pads = (np.tile(hi + (hi - lo) + 1.0, (k, 1)), away, away, np.zeros(k), np.zeros(k))
-    arrays = [np.concatenate([np.asarray(a, np.float64).reshape(n, -1).squeeze(-1)
-                              if np.ndim(a) == 1 else np.asarray(a, np.float64), p])
-              for a, p in zip((origins, normals, dirs, ids, samples), pads)]
-    L, t, rays = radiance_batch(dscene, *arrays, seed=seed, max_depth=max_depth)
-    return L[:n].astype(np.float64), t[:n].astype(np.float64), rays - k
 
 
 def rank_within(groups: np.ndarray) -> np.ndarray:
@@ -153,11 +128,11 @@ class SDRC:
     def _check(self) -> None:
         for name in ("samples_per_effort", "tolerance", "radius_scale", "r_min_px", "r_max_px",
                      "coverage", "normal_deg"):
-            _positive(name, getattr(self, name))
+            check_positive(name, getattr(self, name))
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
-            _positive(name, getattr(self, name), integer=True)
+            check_positive(name, getattr(self, name), integer=True)
         for name in ("max_samples_per_record", "max_total_samples"):
-            _positive(name, getattr(self, name), integer=True, allow_none=True)
+            check_positive(name, getattr(self, name), integer=True, allow_none=True)
         if self.miss_policy not in ("best", "all"):
             raise ValueError(f"miss_policy must be 'best' or 'all', got {self.miss_policy!r}")
         if self.r_min_px > self.r_max_px:

@@ -32,9 +32,8 @@ from ..core.frame import frame_numpy, to_world_numpy
 from ..integrators.glossy import GlossyResult, glossy_mc
 from ..integrators.glossy_methods import check_effort
 from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
-from .records import (WeightRule, contributions, harmonic_mean_distance,
-                      phong_equivalent_exponent, pixel_footprint, place_records)
-from .sdrc import _positive, trace_padded
+from .records import (WeightRule, check_positive, contributions, harmonic_mean_distance,
+                      phong_equivalent_exponent, pixel_footprint, place_records, trace_padded)
 from .sdrc_lobe import derived_seed, glossy_pixels, sample_lobes, stratified_uniforms
 
 MAX_SEED_RAYS = 1 << 16
@@ -125,9 +124,9 @@ class SHRC:
     def _check(self) -> None:
         for name in ("samples_per_effort", "mc_rays_per_effort", "radius_scale", "r_min_px",
                      "r_max_px", "coverage", "normal_deg"):
-            _positive(name, getattr(self, name))
+            check_positive(name, getattr(self, name))
         for name in ("lmax_cap", "n_quad", "max_depth"):
-            _positive(name, getattr(self, name), integer=True)
+            check_positive(name, getattr(self, name), integer=True)
         if not 0 < self.epsilon < 1:
             raise ValueError(f"epsilon must lie in (0, 1), got {self.epsilon!r}")
         if self.lmax_cap > MAX_LMAX:
