@@ -210,6 +210,28 @@ def test_calibration_predicts_the_effort_of_a_linear_cost():
     assert m.effort_for(2.0) == pytest.approx(20.0)  # one point: proportional
 
 
+def test_a_run_off_its_budget_is_redone_once_at_the_rescaled_effort(monkeypatch):
+    from pyclrender.benchmarks import glossy as harness
+
+    clock = [0.0]
+    monkeypatch.setattr(harness.time, "perf_counter", lambda: clock[0])
+
+    class Sublinear:  # a cache whose cost grows slower than its effort: t = 0.1 sqrt(e)
+        def estimate(self, dscene, gbuf, effort, seed):
+            clock[0] += 0.1 * effort ** 0.5
+            return effort
+
+    model = CostModel()
+    model.add(1.0, 0.1)                           # one point: proportional, 40 for 4 s
+    res, effort, wall, attempts = harness._timed_run(Sublinear(), model, 4.0, None, None, 0)
+    assert [a["effort"] for a in attempts] == pytest.approx([40.0, 40.0 * 4.0 / (0.1 * 40 ** .5)])
+    assert res == effort == attempts[-1]["effort"] and wall == attempts[-1]["time_s"]
+    assert abs(wall - 4.0) < abs(attempts[0]["time_s"] - 4.0)
+    model = CostModel()
+    model.add(1600.0, 4.0)                        # on budget: one attempt only
+    assert len(harness._timed_run(Sublinear(), model, 4.0, None, None, 0)[3]) == 1
+
+
 def test_crop_window_finds_the_brightest_glossy_region():
     img = np.zeros((40, 60, 3))
     img[25:31, 40:47] = 1.0

@@ -7,8 +7,8 @@ Protocol (one run, one machine, fixed seeds):
    linear cost model t = a + b * effort (relative least squares).
 3. Per budget and method: the effort the model predicts for the budget and a timed run (its wall
    time is ``time_s``, record creation included), whose point is added to the model; a run more
-   than RETRY_TOLERANCE off its budget is redone once at the refitted effort, and the last run is
-   reported as measured, even when it still misses the budget.
+   than RETRY_TOLERANCE off its budget is redone once at its effort scaled by budget / time, and
+   the last run is reported as measured, even when it still misses the budget.
 
 Errors, over the pixels whose material has a glossy lobe (the others carry no glossy term):
 - ``relmse_glossy`` = mean((x - ref)^2 / (ref^2 + eps)) over pixels and channels, with
@@ -49,8 +49,8 @@ MATERIAL_COLUMNS = ("scene", "method", "budget_s", "material", "lobe", "exponent
 EPS_REL = 1e-2
 PLANNED_METHODS = ("mc", "shrc", "sdrc")   # the issue's methods: skipped until registered
 MAX_BUDGET_S = 3600.0
-# A run off its budget by more than this fraction is redone once at the effort the updated cost
-# model predicts (caches' cost is not linear in effort); the discarded attempt is in the summary.
+# A run off its budget by more than this fraction is redone once at its effort scaled by
+# budget / time (caches' cost is not linear in effort); the discarded attempt is in the summary.
 RETRY_TOLERANCE = 0.3
 MAX_ATTEMPTS = 2
 SIZE_RANGE = (4, 2048)
@@ -165,18 +165,21 @@ def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6)
 
 def _timed_run(method, model: CostModel, budget: float, dscene, gbuf, seed: int) -> tuple:
     """(result, effort, seconds, attempts) of the run at the effort ``model`` predicts for
-    ``budget``, redone once at the refitted effort when it misses by more than RETRY_TOLERANCE."""
+    ``budget``, redone once when it misses by more than RETRY_TOLERANCE, at the effort scaled by
+    budget / time (local proportionality holds better than the global fit for a cache whose cost
+    is not linear, and it follows a machine whose speed drifts under load)."""
     attempts = []
-    for _ in range(MAX_ATTEMPTS):
-        effort = model.effort_for(budget)
+    effort = model.effort_for(budget)
+    while True:
         t0 = time.perf_counter()
         res = method.estimate(dscene, gbuf, effort, seed)
         wall = time.perf_counter() - t0
         model.add(effort, wall)
         attempts.append({"effort": effort, "time_s": wall})
-        if abs(wall / budget - 1) <= RETRY_TOLERANCE or effort <= model.min_effort:
-            break
-    return res, effort, wall, attempts
+        on_budget = abs(wall / budget - 1) <= RETRY_TOLERANCE
+        if on_budget or len(attempts) == MAX_ATTEMPTS or effort <= model.min_effort:
+            return res, effort, wall, attempts
+        effort = max(effort * budget / wall, model.min_effort)
 
 
 def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps) -> list:
