@@ -1,0 +1,141 @@
+"""``pyclrender relight NAME.prt --env MAP -o out.exr``: an image of stored transfer, relit."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..device import get_runtime
+
+
+def register(sub, add_device_option) -> None:
+    p = sub.add_parser("relight", help="relight a NAME.prt folder under an environment (EXR+PNG)")
+    p.add_argument("prt", help="a NAME.prt folder made by `pyclrender precompute`")
+    p.add_argument("--env", required=True,
+                   help="lat-long environment map (.exr, .hdr) or constant:R,G,B")
+    p.add_argument("--rotate", type=float, default=0.0,
+                   help="turn the environment about +y (up) by DEG degrees")
+    p.add_argument("--camera", help="eye_x,eye_y,eye_z:target_x,target_y,target_z "
+                                    "(default: the mesh framed from +z)")
+    p.add_argument("--up", default="0,1,0", help="camera up vector (default 0,1,0)")
+    p.add_argument("--fov", type=float, default=40.0, help="vertical field of view, degrees")
+    p.add_argument("--width", type=int, default=512)
+    p.add_argument("--height", type=int, default=512)
+    p.add_argument("--mesh", help="refuse unless the transfer was computed for this mesh file")
+    p.add_argument("--exposure", type=float, default=0.0, help="PNG preview exposure in stops")
+    p.add_argument("-o", "--output", default="relit.exr", help="output EXR (PNG beside it)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_device_option(p)
+    p.set_defaults(run=run)
+
+
+def _vector(text: str, what: str):
+    from . import UsageError
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise UsageError(f"{what} {text!r}: expected three numbers x,y,z")
+    return tuple(v)
+
+
+def default_camera(vertices: np.ndarray, fov: float, width: int, height: int, up):
+    """Looking at the bounding box's centre along -z, far enough to frame its sphere."""
+    from ..scene.camera import Camera
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    centre = (lo + hi) / 2.0
+    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
+    half = math.radians(fov) / 2.0 * min(1.0, width / height)
+    dist = 1.1 * radius / math.sin(half)
+    return Camera(tuple(centre + (0.0, 0.0, dist)), tuple(centre), up, fov, width, height)
+
+
+def run(args) -> int:
+    from ..imageio import write_exr, write_png
+    from ..prt.lighting import parse_environment, rotate_lighting, rotation_about_y
+    from ..prt.mesh import load_prt_mesh
+    from ..prt.relight import exit_radiance, render_relit
+    from ..prt.storage import TransferFileError, load_transfer
+    from ..scene.camera import Camera
+    from ..scene.errors import SceneError
+    from . import UsageError
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".exr":
+        raise UsageError(f"-o {args.output}: the output must be an .exr file")
+    for name in ("width", "height"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if not math.isfinite(args.rotate):
+        raise UsageError(f"--rotate must be a finite number of degrees, got {args.rotate}")
+    try:
+        mesh = load_prt_mesh(args.mesh) if args.mesh else None
+        data = load_transfer(args.prt, mesh=mesh)
+        order = data.spec.order
+        light, env_name = parse_environment(args.env, order)
+    except (TransferFileError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    if args.rotate:
+        light = rotate_lighting(light, rotation_about_y(args.rotate))
+    up = _vector(args.up, "--up")
+    try:
+        if args.camera:
+            parts = args.camera.split(":")
+            if len(parts) != 2:
+                raise UsageError(f"--camera {args.camera!r}: expected eye_x,eye_y,eye_z:"
+                                 "target_x,target_y,target_z")
+            camera = Camera(_vector(parts[0], "--camera eye"), _vector(parts[1], "--camera target"),
+                            up, args.fov, args.width, args.height)
+        else:
+            camera = default_camera(data.mesh.vertices, args.fov, args.width, args.height, up)
+    except SceneError as exc:
+        raise UsageError(str(exc)) from None
+    rt = get_runtime(args.device)
+    try:
+        import time
+        t0 = time.perf_counter()
+        radiance = exit_radiance(data, light, camera.eye)
+        layers = render_relit(rt, data, light, camera, vertex_radiance=radiance)
+        seconds = time.perf_counter() - t0
+    finally:
+        rt.close()
+    meta = {"prt": str(args.prt), "env": env_name, "rotate_deg": args.rotate,
+            "type": data.meta["type"], "order": order, "device": rt.name,
+            "seconds": f"{seconds:.3f}"}
+    write_exr(out, layers, meta)
+    png = out.with_suffix(".png")
+    write_png(png, layers["beauty"], exposure=args.exposure)
+    summary = {"exr": str(out), "png": str(png), "resolution": [camera.width, camera.height],
+               "type": data.meta["type"], "order": order, "env": env_name,
+               "seconds": seconds, "device": rt.name,
+               "coverage": float(layers["alpha"][..., 0].mean())}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"{Path(args.prt).name}: {data.meta['type']} order {order} under {env_name}, "
+              f"{camera.width}x{camera.height} in {seconds:.2f} s on {rt.name}")
+        print(f"  wrote {out} (layers: {', '.join(layers)}) and {png}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run this command alone (the CLI registers it as ``pyclrender relight``)."""
+    from . import UsageError, add_device_option
+
+    parser = argparse.ArgumentParser(prog="pyclrender")
+    register(parser.add_subparsers(dest="command"), add_device_option)
+    args = parser.parse_args(["relight"] + list(sys.argv[1:] if argv is None else argv))
+    try:
+        return run(args)
+    except (UsageError, FileNotFoundError) as exc:
+        print(f"pyclrender: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""Relighting from transfer: per-vertex exit radiance, and images by primary rays through our BVH.
+
+- Diffuse: exit radiance = transfer vector . lighting (the albedo is inside the transfer).
+- Glossy: the matrix gives the transferred incident radiance's SH, c = M l; the exit radiance
+  toward the eye is integral f(wi, wo) cos+(wi) L_inc(wi) dwi = b(wo) . c with
+  b_i(wo) = integral f cos+ Y_i, computed per vertex by a fixed Gauss-Legendre x uniform sphere
+  rule whose degree follows the lobe's width (f = kd/pi + ks lobe: normalized Phong or Ward from
+  :mod:`pyclrender.core.brdf`, the view direction from each vertex to the eye).
+
+Images: camera rays follow the path tracer's convention (``camera_vectors``: pixel (x, y), row 0
+at the top, d = normalize(forward + sx right + sy up)), are traced by
+:class:`~pyclrender.accel.device_bvh.DeviceBVH` (our traversal kernel), and the vertex values are
+interpolated with the hit's barycentrics, so a relit image and a path-traced one line up pixel for
+pixel.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..accel.bvh import triangle_soup
+from ..accel.device_bvh import DeviceBVH
+from ..core.brdf import phong_numpy, ward_numpy
+from ..core.frame import frame_numpy
+from ..core.sh import sh_eval_numpy, sphere_quadrature
+from ..device import Runtime
+from ..integrators.pathtracer import camera_vectors
+from .lighting import evaluate_lighting
+from .spec import parse_material
+
+
+def _lighting_for(lighting: np.ndarray, n_coeffs: int) -> np.ndarray:
+    light = np.asarray(lighting, dtype=np.float64)
+    if light.ndim != 2 or light.shape[1] != 3 or len(light) < n_coeffs:
+        raise ValueError(f"lighting must have shape (>= {n_coeffs}, 3), got {light.shape}")
+    return light[:n_coeffs]
+
+
+def diffuse_exit_radiance(transfer: np.ndarray, lighting: np.ndarray) -> np.ndarray:
+    """(V, 3) exit radiance of diffuse transfer vectors (V, L**2) under lighting (>= L**2, 3)."""
+    t = np.asarray(transfer)
+    return np.asarray(t, np.float64) @ _lighting_for(lighting, t.shape[1])
+
+
+def lobe_quadrature_degree(material: str, order: int) -> int:
+    """Degree of the sphere rule for b(wo): about 12 nodes across the lobe's angular width."""
+    mat = parse_material(material)
+    width = 1.0 / math.sqrt(mat["param"] + 2.0) if mat["kind"] == "phong" else mat["param"]
+    return int(min(160, max(4 * order, math.ceil(12.0 / max(width, 1e-3)))))
+
+
+def glossy_exit_radiance(transfer: np.ndarray, positions: np.ndarray, normals: np.ndarray,
+                         eye, lighting: np.ndarray, material: str, albedo: float,
+                         specular: float, degree: int = None, chunk: int = 512) -> np.ndarray:
+    """(V, 3) exit radiance toward ``eye`` of glossy transfer matrices (V, L**2, L**2)."""
+    nv, nc = transfer.shape[0], transfer.shape[1]
+    light = _lighting_for(lighting, nc)
+    order = int(round(math.sqrt(nc)))
+    mat = parse_material(material)
+    if degree is None:
+        degree = lobe_quadrature_degree(material, order)
+    dirs, wts = sphere_quadrature(degree)
+    yq = sh_eval_numpy(dirs, order - 1)
+    out = np.empty((nv, 3))
+    eye = np.asarray(eye, dtype=np.float64)
+    for s in range(0, nv, chunk):
+        sl = slice(s, min(nv, s + chunk))
+        c = np.einsum("vij,jc->vic", np.asarray(transfer[sl], np.float64), light)
+        basis = frame_numpy(np.asarray(normals[sl], np.float64))
+        wo = eye - np.asarray(positions[sl], np.float64)
+        wo /= np.maximum(np.linalg.norm(wo, axis=1, keepdims=True), 1e-30)
+        wo_l = np.einsum("vij,vj->vi", basis, wo)
+        wi_l = np.einsum("vij,qj->vqi", basis, dirs)
+        b, q = wi_l.shape[:2]
+        wi_f = wi_l.reshape(-1, 3)
+        wo_f = np.repeat(wo_l, q, axis=0)
+        if mat["kind"] == "phong":
+            lobe = phong_numpy(1.0, mat["param"], wi_f, wo_f)[:, 0]
+        else:
+            lobe = ward_numpy(1.0, mat["param"], wi_f, wo_f)[:, 0]
+        f = (albedo / math.pi + specular * lobe.reshape(b, q))
+        f = np.where((wi_l[..., 2] > 0) & (wo_l[:, None, 2] > 0), f * wi_l[..., 2], 0.0)
+        bvec = (f * wts) @ yq
+        out[sl] = np.einsum("vi,vic->vc", bvec, c)
+    return out
+
+
+def exit_radiance(data, lighting: np.ndarray, eye=None) -> np.ndarray:
+    """(V, 3) exit radiance of a loaded :class:`~.storage.PRTData` (glossy needs ``eye``)."""
+    meta = data.meta
+    if meta["type"] == "diffuse":
+        return diffuse_exit_radiance(data.transfer, lighting)
+    if eye is None:
+        raise ValueError("glossy exit radiance needs the eye position")
+    spec = data.spec
+    return glossy_exit_radiance(data.transfer, data.mesh.vertices, data.mesh.normals, eye,
+                                lighting, spec.material, spec.albedo, spec.specular)
+
+
+def camera_rays(camera) -> tuple:
+    """(origins, directions) of the camera's pixel-centre rays, (H*W, 3) float32, row-major."""
+    cam = camera_vectors(camera).reshape(4, 4)[:, :3].astype(np.float64)
+    eye, right, up, fwd = cam
+    w, h = camera.width, camera.height
+    sx = 2.0 * (np.arange(w) + 0.5) / w - 1.0
+    sy = 1.0 - 2.0 * (np.arange(h) + 0.5) / h
+    d = fwd + sx[None, :, None] * right + sy[:, None, None] * up
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d = d.reshape(-1, 3).astype(np.float32)
+    return np.broadcast_to(eye.astype(np.float32), d.shape).copy(), d
+
+
+def render_relit(rt: Runtime, data, lighting: np.ndarray, camera, vertex_radiance=None) -> dict:
+    """Relit image layers of a :class:`~.storage.PRTData` seen by ``camera``.
+
+    Returns a dict of (H, W, 3) float32 layers: "beauty" (surface, and the SH environment where
+    rays escape), "surface" (0 where they escape) and "alpha" (1 on the mesh).
+    """
+    if vertex_radiance is None:
+        vertex_radiance = exit_radiance(data, lighting, camera.eye)
+    mesh = data.mesh
+    orig, dirs = camera_rays(camera)
+    bvh = DeviceBVH.from_triangles(rt, triangle_soup(mesh.vertices, mesh.triangles))
+    hits = bvh.closest_hit(orig, dirs)
+    hit = hits.tri >= 0
+    surface = np.zeros((len(dirs), 3))
+    tri = mesh.triangles[hits.tri[hit]]
+    u, v = hits.u[hit].astype(np.float64), hits.v[hit].astype(np.float64)
+    w = np.stack([1.0 - u - v, u, v], axis=-1)
+    surface[hit] = np.einsum("rk,rkc->rc", w, np.asarray(vertex_radiance, np.float64)[tri])
+    background = np.zeros_like(surface)
+    if (~hit).any():
+        background[~hit] = evaluate_lighting(lighting, dirs[~hit].astype(np.float64))
+    shape = (camera.height, camera.width, 3)
+    alpha = np.repeat(hit.astype(np.float32)[:, None], 3, axis=1)
+    return {"beauty": (surface + background).reshape(shape).astype(np.float32),
+            "surface": surface.reshape(shape).astype(np.float32),
+            "alpha": alpha.reshape(shape)}
