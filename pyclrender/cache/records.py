@@ -13,6 +13,7 @@ caching (the record sees geometry that p does not).
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Callable
 
@@ -107,9 +108,10 @@ def ball_pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tu
         return e, e, np.zeros(0)
     lists = cKDTree(points).query_ball_point(centres, radii, return_sorted=False)
     counts = np.fromiter((len(x) for x in lists), np.int64, len(lists))
-    if counts.sum() == 0:
+    total = int(counts.sum())
+    if total == 0:
         return e, e, np.zeros(0)
-    i = np.concatenate([np.asarray(x, np.int64) for x in lists if len(x)])
+    i = np.fromiter(itertools.chain.from_iterable(lists), np.int64, total)
     k = np.repeat(np.arange(len(centres)), counts)
     order = np.lexsort((k, i))
     i, k = i[order], k[order]
@@ -225,6 +227,22 @@ def select_separated(points: np.ndarray, priority: np.ndarray, separation: np.nd
     return chosen
 
 
+def _cell_winners(points, priority, sep, cand) -> tuple:
+    """Thin candidates to the highest priority in each grid cell of side min(sep) / sqrt(3)
+    (points sharing a cell are closer than any separation, so at most one of them could be
+    chosen): the separated selection then searches far fewer pairs. Depends only on positions
+    and priorities."""
+    h = float(np.min(sep)) / np.sqrt(3.0)
+    if not h > 0 or len(points) < 2:
+        return cand, sep
+    cell = np.floor(points / h).astype(np.int64)
+    order = np.lexsort((-priority, cell[:, 2], cell[:, 1], cell[:, 0]))
+    c = cell[order]
+    first = np.r_[True, np.any(c[1:] != c[:-1], axis=1)]
+    keep = np.sort(order[first])
+    return cand[keep], sep[keep]
+
+
 @dataclass
 class Placement:
     """Records placed on a set of points: which points hold records and their radii."""
@@ -281,6 +299,7 @@ def place_records(points: np.ndarray, normals: np.ndarray, ids: np.ndarray,
             new = cand
         else:
             sep = np.maximum(r_max[cand] / 2.0 ** rounds, r_min[cand])
+            cand, sep = _cell_winners(points[cand], priority[cand], sep, cand)
             new = cand[select_separated(points[cand], priority[cand], sep)]
         r_new = np.asarray(create(new), np.float64)
         idx = np.concatenate([idx, new])
