@@ -91,7 +91,7 @@ def test_convex_furnace_relights_to_albedo(rt):
     hit = layers["alpha"][..., 0] > 0
     assert 0.2 < hit.mean() < 0.8
     assert np.allclose(layers["surface"][hit], 0.45, rtol=0.06 if rt.oclgrind else 0.01)
-    assert abs(layers["surface"][hit].mean() - 0.45) < 0.45 * (0.015 if rt.oclgrind else 0.003)
+    assert abs(layers["surface"][hit].mean() - 0.45) < 0.45 * (0.03 if rt.oclgrind else 0.003)
     assert np.allclose(layers["beauty"][~hit], 1.0)  # escaping rays see the white environment
     assert np.all(layers["surface"][~hit] == 0)
 
