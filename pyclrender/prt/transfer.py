@@ -177,9 +177,15 @@ class TransferRunner:
         ls = local_size_for(self.rt, knl, want)
         knl(self.rt.queue, (global_size(n, ls),), ls, np.uint32(n), *args)
 
+    def prepare(self) -> None:
+        """Build the BVH, upload the mesh and build the programs (what a timing leaves out)."""
+        self._allocate()
+        for name in ("prt_diffuse_direct", "prt_diffuse_bounce", "prt_glossy"):
+            self._knl(name)
+
     def _allocate(self) -> None:
         """Every buffer of the run, at its largest size, before the first launch."""
-        self.rt.queue.finish()  # let releases of earlier buffers settle first (Oclgrind)
+        self.rt.queue.finish()  # let releases of earlier buffers settle first
         self._buffers()
         spec, m = self.spec, self.batch
         nc = spec.n_coeffs
