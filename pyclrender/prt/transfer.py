@@ -27,6 +27,7 @@ from ..accel.device_bvh import DeviceBVH
 from ..core.launch import global_size, local_size_for
 from ..core.rng import split_seed
 from ..device import Runtime
+from ..selfcheck import check
 from .mesh import PRTMesh
 from .spec import TransferSpec
 
@@ -339,3 +340,34 @@ def precompute_transfer(rt: Runtime, mesh: PRTMesh, spec: TransferSpec,
     arrays = {k: np.zeros(s, np.float32) for k, s in array_shapes(spec, mesh.n_vertices).items()}
     TransferRunner(rt, mesh, spec, batch_vertices).run(arrays, progress=progress)
     return arrays["transfer"]
+
+
+def _selfcheck_mesh() -> PRTMesh:
+    """A sphere over a slab (occlusion and interreflection), built without any mesh file."""
+    import trimesh
+
+    from .mesh import prt_mesh
+    s = trimesh.creation.icosphere(0)
+    b = trimesh.creation.box((3, 0.2, 3))
+    b.apply_translation((0, -1.2, 0))
+    m = trimesh.util.concatenate([s, b])
+    return prt_mesh(m.vertices, m.faces)
+
+
+@check("prt: transfer kernels vs numpy + Embree")
+def _check_transfer(rt: Runtime) -> tuple:
+    from .reference import ReferenceTransfer
+
+    mesh = _selfcheck_mesh()
+    spec = TransferSpec(kind="glossy", material="phong:20", order=2,
+                        samples=16 if rt.oclgrind else 64, bounces=1, seed=1)
+    arrays = {k: np.zeros(s, np.float32) for k, s in array_shapes(spec, mesh.n_vertices).items()}
+    TransferRunner(rt, mesh, spec, batch_vertices=7).run(arrays)
+    n_z, n_phi = spec.strata
+    ref = ReferenceTransfer(mesh, spec.lmax, spec.seed, n_z, n_phi, float(np.float32(
+        spec.offset * mesh.scale())))
+    d0 = ref.diffuse_direct(True, spec.albedo)
+    want = ref.glossy_direct() + ref.glossy_bounce(d0, 1)
+    err = max(float(np.abs(arrays["d0"] - d0).max() / np.abs(d0).max()),
+              float(np.abs(arrays["transfer"] - want).max() / np.abs(want).max()))
+    return err, 1e-5
