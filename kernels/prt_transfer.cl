@@ -5,7 +5,7 @@
  * (row k / n_phi, column k % n_phi) is jittered by the Philox stream (seed, vertex, sample
  * pass * (N + 1) + k), and every vertex's set is turned about z by its own random angle (sample
  * pass * (N + 1) + N) so neighbouring vertices do not share a pattern. Each pass (bounce) has its
- * own directions. pyclrender/prt/reference.py mirrors all of this in numpy (with Embree for the rays).
+ * own directions. pyclrender/prt/reference.py mirrors all of this in numpy (Embree for the rays).
  *
  * Kernels:
  *   prt_diffuse_direct  T[v, i] = scale * sum_k V cos+ Y_i           one work item a vertex

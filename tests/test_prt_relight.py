@@ -111,7 +111,7 @@ def test_camera_rays_follow_the_path_tracer_convention():
 @pytest.mark.parametrize("material", ["phong:20", "ward:0.1"])
 def test_glossy_exit_radiance_matches_brute_force(rng, material):
     """With M = I (no shadowing: incident radiance is the lighting itself), b(wo) . M l must be
-    integral (kd/pi + ks lobe) cos L over the hemisphere, here by a dense local (theta, phi) grid."""
+    integral (kd/pi + ks lobe) cos L over the hemisphere, by a dense local (theta, phi) grid."""
     order, nv = 4, 5
     light = rng.normal(size=(order * order, 3)) * 0.3
     light[0] = 3.0
@@ -126,7 +126,8 @@ def test_glossy_exit_radiance_matches_brute_force(rng, material):
     theta = (np.arange(nt) + 0.5) * (np.pi / 2) / nt
     phi = (np.arange(npf) + 0.5) * 2 * np.pi / npf
     tt, pp = np.meshgrid(theta, phi, indexing="ij")
-    wi_l = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], -1).reshape(-1, 3)
+    wi_l = np.stack([np.sin(tt) * np.cos(pp), np.sin(tt) * np.sin(pp), np.cos(tt)], -1)
+    wi_l = wi_l.reshape(-1, 3)
     dw = (np.sin(tt) * (np.pi / 2 / nt) * (2 * np.pi / npf)).reshape(-1)
     basis = frame_numpy(normals)
     for k in range(nv):

@@ -37,7 +37,8 @@ def project_envmap(rgb: np.ndarray, order: int, rows_per_chunk: int = 64) -> np.
     out = np.zeros((order * order, 3))
     for r0 in range(0, h, rows_per_chunk):
         y = sh_eval_numpy(_rows(h, w, r0, min(h, r0 + rows_per_chunk)).reshape(-1, 3), order - 1)
-        wgt = (rgb[r0:r0 + rows_per_chunk] * omega[r0:r0 + rows_per_chunk, None, None]).reshape(-1, 3)
+        rows = slice(r0, r0 + rows_per_chunk)
+        wgt = (rgb[rows] * omega[rows, None, None]).reshape(-1, 3)
         out += y.T @ wgt
     return out
 
@@ -117,7 +118,8 @@ def parse_environment(text: str, order: int) -> tuple:
         return constant_lighting(rgb, order), f"constant {rgb}"
     path = Path(text)
     if path.suffix.lower() not in (".exr", ".hdr"):
-        raise ValueError(f"--env {text!r}: expected an .exr or .hdr lat-long map, or constant:R,G,B")
+        raise ValueError(f"--env {text!r}: expected an .exr or .hdr lat-long map, "
+                         "or constant:R,G,B")
     if not path.is_file():
         raise FileNotFoundError(f"--env {text}: environment map not found")
     return project_envmap(read_envmap(path), order), str(path)

@@ -87,7 +87,8 @@ class TransferSpec:
                              f"got {self.order!r}")
         if isinstance(self.bounces, bool) or not isinstance(self.bounces, int) or \
                 not 0 <= self.bounces <= MAX_BOUNCES:
-            raise ValueError(f"bounces must be an integer in 0..{MAX_BOUNCES}, got {self.bounces!r}")
+            raise ValueError(f"bounces must be an integer in 0..{MAX_BOUNCES}, "
+                             f"got {self.bounces!r}")
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) or \
                 not 1 <= self.samples <= 1 << 20:
             raise ValueError(f"samples must be an integer in 1..{1 << 20}, got {self.samples!r}")

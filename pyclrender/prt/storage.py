@@ -198,7 +198,8 @@ def load_transfer(path, mesh: Optional[PRTMesh] = None, mmap: bool = True) -> PR
     if t.shape != want or t.dtype != np.float32:
         raise TransferFileError(f"{path}/transfer.npy: {t.shape} {t.dtype}, meta.json says "
                                 f"{want} float32")
-    stored = prt_mesh(arrays["vertices"], arrays["triangles"], arrays["normals"], meta.get("source", ""))
+    stored = prt_mesh(arrays["vertices"], arrays["triangles"], arrays["normals"],
+                      meta.get("source", ""))
     if stored.n_vertices != nv or stored.digest() != meta["mesh_hash"]:
         raise TransferFileError(f"{path}: the stored mesh does not match meta.json's hash")
     if mesh is not None and mesh.digest() != meta["mesh_hash"]:
