@@ -13,7 +13,7 @@
  *   prt_glossy          pass 0: M[v, i, j] = scale * sum_k V Y_i Y_j
  *                       pass p > 0: M[v, i, j] = scale * sum_k Y_i T_prev(hit)_j
  *                       one work-group a vertex, one work item a row i (PRT_NC items): the
- *                       group traces a stratum row of rays together into local memory, then
+ *                       group traces rays and evaluates Y together into local memory, then
  *                       each item adds its matrix row, so each ray is traced once.
  * V is 1 for a direction above the tangent plane whose ray escapes; T_prev(hit) is the previous
  * diffuse pass's value interpolated with the hit's barycentrics (0 for a hit from behind).
@@ -146,12 +146,15 @@ __kernel void prt_diffuse_bounce(const uint n, const uint v_base,
     n_rays[gid] = traced;
 }
 
-#ifndef PRT_NPHI
-#define PRT_NPHI 64  /* the host defines it as n_phi: local arrays hold one stratum row */
-#endif
+/* Directions a group handles at once in prt_glossy: its local memory is 2 * PRT_CHUNK * PRT_NC
+ * floats (16 KiB at order 8), inside OpenCL 1.2's 32 KiB minimum. */
+#define PRT_CHUNK 32
 
 /* Pass 0: the shadowed transfer matrix; pass p > 0: one bounce, gathered from prev (the diffuse
- * pass p - 1, PRT_NC floats for every vertex). Launch with local size PRT_NC and n groups. */
+ * pass p - 1, PRT_NC floats for every vertex). Launch with local size PRT_NC and n groups.
+ * Per chunk of a stratum row, each item traces its share of the rays and leaves Y(d) and the
+ * light's coefficients at d (Y(d) again for pass 0, the interpolated prev for a bounce) in local
+ * memory; then item i adds y_i(d) * value_j(d) of every kept direction into its row. */
 __kernel __attribute__((reqd_work_group_size(PRT_NC, 1, 1)))
 void prt_glossy(const uint n, const uint v_base, __global const float *positions,
                 __global const float *normals, __global const bvh_node_t *nodes,
@@ -160,9 +163,9 @@ void prt_glossy(const uint n, const uint v_base, __global const float *positions
                 const uint seed_lo, const uint seed_hi, const uint n_z, const uint n_phi,
                 const float eps, const float scale, __global float *out, __global uint *n_rays)
 {
-    __local float l_dir[3 * PRT_NPHI];
-    __local float l_uv[2 * PRT_NPHI];
-    __local int l_code[PRT_NPHI];
+    __local float l_y[PRT_CHUNK * PRT_NC];
+    __local float l_val[PRT_CHUNK * PRT_NC];
+    __local int l_keep[PRT_CHUNK];
     const uint i = get_local_id(0), vl = get_group_id(0);
     if (vl >= n) return;  /* the whole group leaves together, before any barrier */
     const uint v = v_base + vl;
@@ -173,50 +176,51 @@ void prt_glossy(const uint n, const uint v_base, __global const float *positions
     float acc[PRT_NC], row[PRT_NC], y[PRT_NC];
     for (int j = 0; j < PRT_NC; ++j) acc[j] = 0.0f;
     for (uint kz = 0; kz < n_z; ++kz) {
-        for (uint kp = i; kp < n_phi; kp += PRT_NC) {
-            const float3 d = prt_direction(seed_lo, seed_hi, v, pass, kz * n_phi + kp, n_z, n_phi,
-                                           rot);
-            int code = PRT_BELOW;
-            float2 uv = (float2)(0.0f, 0.0f);
-            if (dot(nrm, d) > 0.0f) {
-                ++traced;
-                if (pass == 0) {
-                    code = bvh_any_hit(nodes, tri_verts, o, d, 0.0f, INFINITY) ? 0 : PRT_MISS;
-                } else {
-                    const bvh_hit_t h = bvh_closest_hit(nodes, tri_verts, o, d, 0.0f, INFINITY);
-                    code = h.prim >= 0 ? tri_ids[h.prim] : PRT_MISS;
-                    uv = (float2)(h.u, h.v);
-                }
-            }
-            vstore3(d, kp, l_dir);
-            vstore2(uv, kp, l_uv);
-            l_code[kp] = code;
-        }
-        barrier(CLK_LOCAL_MEM_FENCE);
         for (int j = 0; j < PRT_NC; ++j) row[j] = 0.0f;
-        for (uint kp = 0; kp < n_phi; ++kp) {
-            const int code = l_code[kp];
-            const float3 d = vload3(kp, l_dir);
-            if (pass == 0) {
-                if (code != PRT_MISS) continue;
-                sh_eval(d.x, d.y, d.z, PRT_LMAX, y);
-                const float yi = y[i];
-                for (int j = 0; j < PRT_NC; ++j) row[j] += yi * y[j];
-            } else {
-                if (code < 0) continue;
-                int vid[3];
-                float w[3];
-                if (!prt_hit_weights(faces, normals, code, vload2(kp, l_uv), d, vid, w)) continue;
-                sh_eval(d.x, d.y, d.z, PRT_LMAX, y);
-                const float yi = y[i];
-                for (int j = 0; j < PRT_NC; ++j)
-                    row[j] += yi * (w[0] * prev[(size_t)vid[0] * PRT_NC + j] +
-                                    w[1] * prev[(size_t)vid[1] * PRT_NC + j] +
-                                    w[2] * prev[(size_t)vid[2] * PRT_NC + j]);
+        for (uint c0 = 0; c0 < n_phi; c0 += PRT_CHUNK) {
+            const uint len = min((uint)PRT_CHUNK, n_phi - c0);
+            for (uint t = i; t < len; t += PRT_NC) {
+                const float3 d = prt_direction(seed_lo, seed_hi, v, pass, kz * n_phi + c0 + t,
+                                               n_z, n_phi, rot);
+                int keep = 0;
+                if (dot(nrm, d) > 0.0f) {
+                    ++traced;
+                    if (pass == 0) {
+                        keep = !bvh_any_hit(nodes, tri_verts, o, d, 0.0f, INFINITY);
+                        if (keep) {
+                            sh_eval(d.x, d.y, d.z, PRT_LMAX, y);
+                            for (int j = 0; j < PRT_NC; ++j)
+                                l_y[t * PRT_NC + j] = l_val[t * PRT_NC + j] = y[j];
+                        }
+                    } else {
+                        const bvh_hit_t h = bvh_closest_hit(nodes, tri_verts, o, d, 0.0f, INFINITY);
+                        int vid[3];
+                        float w[3];
+                        keep = h.prim >= 0 &&
+                               prt_hit_weights(faces, normals, tri_ids[h.prim], (float2)(h.u, h.v),
+                                               d, vid, w);
+                        if (keep) {
+                            sh_eval(d.x, d.y, d.z, PRT_LMAX, y);
+                            for (int j = 0; j < PRT_NC; ++j) {
+                                l_y[t * PRT_NC + j] = y[j];
+                                l_val[t * PRT_NC + j] = w[0] * prev[(size_t)vid[0] * PRT_NC + j] +
+                                                        w[1] * prev[(size_t)vid[1] * PRT_NC + j] +
+                                                        w[2] * prev[(size_t)vid[2] * PRT_NC + j];
+                            }
+                        }
+                    }
+                }
+                l_keep[t] = keep;
             }
+            barrier(CLK_LOCAL_MEM_FENCE);
+            for (uint t = 0; t < len; ++t) {
+                if (!l_keep[t]) continue;
+                const float yi = l_y[t * PRT_NC + i];
+                for (int j = 0; j < PRT_NC; ++j) row[j] += yi * l_val[t * PRT_NC + j];
+            }
+            barrier(CLK_LOCAL_MEM_FENCE);  /* this chunk is used up before the next one lands */
         }
         for (int j = 0; j < PRT_NC; ++j) acc[j] += row[j];
-        barrier(CLK_LOCAL_MEM_FENCE);  /* the row's rays are used before the next row's land */
     }
     const size_t r = (size_t)vl * PRT_NC + i;
     for (int j = 0; j < PRT_NC; ++j) out[r * PRT_NC + j] = scale * acc[j];

@@ -149,7 +149,7 @@ class TransferRunner:
         self.seed_lo, self.seed_hi = (np.uint32(x) for x in split_seed(spec.seed))
         n_z, n_phi = spec.strata
         self.n_z, self.n_phi = np.uint32(n_z), np.uint32(n_phi)
-        self.defines = (f"PRT_LMAX={spec.lmax}", f"PRT_NPHI={n_phi}")
+        self.defines = (f"PRT_LMAX={spec.lmax}",)
         self._bvh = None
         self._bufs: dict = {}
         self.stats = RunStats()
