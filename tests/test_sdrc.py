@@ -6,7 +6,8 @@ import pytest
 
 from pyclrender.cache.sdrc import SDRC, expand_pairs, rank_within
 from pyclrender.cache.sdrc_lobe import glossy_pixels, sample_lobes
-from pyclrender.cache.sdrc_ltree import LTreeStore, chord_to_angle, octahedral_cells
+from pyclrender.cache.sdrc_ltree import (LTreeStore, chord_to_angle, nearest_device,
+                                         nearest_kdtree, octahedral_cells)
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer, glossy_mc, radiance_batch
@@ -44,6 +45,34 @@ def test_ltree_lookups_equal_brute_force_nearest_direction(rng):
     assert np.all(idx[~has] == -1) and np.all(np.isinf(ang[~has]))
     assert np.all(ang[:50] < 1e-6)
     assert chord_to_angle(2.0) == pytest.approx(np.pi)
+
+
+def test_ltree_nearest_kernel_equals_brute_force_on_every_device(rt, rng):
+    n_rec, n_q = (6, 150) if rt.oclgrind else (40, 20000)
+    counts = rng.integers(0, 40, n_rec)
+    counts[1] = 0  # an empty record
+    rec = np.repeat(np.arange(n_rec), counts)
+    dirs = unit(rng.normal(size=(len(rec), 3))).astype(np.float32)
+    offset = np.concatenate([[0], np.cumsum(counts)])
+    q_rec = rng.integers(0, n_rec, n_q)
+    q_dir = unit(rng.normal(size=(n_q, 3))).astype(np.float32)
+    idx, ang = nearest_device(rt, offset, dirs, q_rec, q_dir)
+    d64 = dirs.astype(np.float64)
+    chord2 = ((q_dir.astype(np.float64)[:, None] - d64[None]) ** 2).sum(-1)
+    chord2[rec[None, :] != q_rec[:, None]] = np.inf
+    want = np.argmin(chord2, axis=1)
+    has = counts[q_rec] > 0
+    assert np.all(idx[~has] == -1) and np.all(np.isinf(ang[~has]))
+    got_c2 = chord2[np.flatnonzero(has), idx[has]]
+    best_c2 = chord2[np.flatnonzero(has), want[has]]
+    np.testing.assert_allclose(got_c2, best_c2, atol=2e-6)  # fp32: equal up to near ties
+    assert np.mean(idx[has] == want[has]) > 0.999
+    np.testing.assert_allclose(ang[has], chord_to_angle(np.sqrt(best_c2)), atol=2e-3)
+    # the same on the host kd-tree, any work-group size, and an empty batch is a no-op
+    h_idx, _ = nearest_kdtree(rec, dirs, q_rec, q_dir)
+    assert np.mean(h_idx == idx) > 0.999
+    np.testing.assert_array_equal(nearest_device(rt, offset, dirs, q_rec, q_dir, 1)[0], idx)
+    assert len(nearest_device(rt, offset, dirs, q_rec[:0], q_dir[:0])[0]) == 0
 
 
 def test_ltree_caps_are_kept_in_order():
@@ -243,6 +272,8 @@ def test_sdrc_is_deterministic_on_every_device(rt):
     a, b = m.estimate(ds, g, 0.5, seed=1), m.estimate(ds, g, 0.5, seed=1)
     np.testing.assert_array_equal(a.image, b.image)
     assert a.rays == b.rays and a.records == b.records
+    host = SDRC(lookup="host").estimate(ds, g, 0.5, seed=1)
+    np.testing.assert_allclose(host.image, a.image, rtol=1e-5, atol=1e-7)
     if not rt.oclgrind:
         assert not np.array_equal(a.image, m.estimate(ds, g, 0.5, seed=2).image)
 
@@ -255,7 +286,8 @@ def test_bad_effort_is_a_clear_error(effort):
 
 @pytest.mark.parametrize("option", [{"tolerance": 0}, {"waves": 0}, {"waves": 1.5},
                                     {"max_samples_per_record": 0}, {"radius_scale": -1},
-                                    {"r_min_px": 5, "r_max_px": 2}, {"miss_policy": "some"}])
+                                    {"r_min_px": 5, "r_max_px": 2}, {"miss_policy": "some"},
+                                    {"lookup": "gpu"}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):
         SDRC(**option)._check()

@@ -97,6 +97,9 @@ class SDRC:
         misses).
     max_samples_per_record, max_total_samples : int, optional
         Memory caps of the L-trees (None: no cap).
+    lookup : {"device", "host"}, default "device"
+        Where the L-tree searches run: kernel ``ltree_nearest`` or a host kd-tree (same
+        results up to fp32 rounding of near ties).
     max_depth : int
         Path length bound of the traced rays.
     """
@@ -109,7 +112,8 @@ class SDRC:
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, miss_policy: str = "best",
                  max_samples_per_record: Optional[int] = None,
-                 max_total_samples: Optional[int] = None, max_depth: int = DEFAULT_MAX_DEPTH):
+                 max_total_samples: Optional[int] = None, lookup: str = "device",
+                 max_depth: int = DEFAULT_MAX_DEPTH):
         self.samples_per_effort = samples_per_effort
         self.oversampling = oversampling
         self.tolerance = tolerance
@@ -123,6 +127,7 @@ class SDRC:
         self.miss_policy = miss_policy
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
+        self.lookup = lookup
         self.max_depth = max_depth
 
     def _check(self) -> None:
@@ -133,6 +138,8 @@ class SDRC:
             check_positive(name, getattr(self, name), integer=True)
         for name in ("max_samples_per_record", "max_total_samples"):
             check_positive(name, getattr(self, name), integer=True, allow_none=True)
+        if self.lookup not in ("device", "host"):
+            raise ValueError(f"lookup must be 'device' or 'host', got {self.lookup!r}")
         if self.miss_policy not in ("best", "all"):
             raise ValueError(f"miss_policy must be 'best' or 'all', got {self.miss_policy!r}")
         if self.r_min_px > self.r_max_px:
@@ -178,7 +185,8 @@ class _SDRCRun:
         self.peak_bytes = 0
         self.rule = WeightRule(normal_deg=opts.normal_deg)
         self.store = LTreeStore(len(self.pixels), opts.max_samples_per_record,
-                                opts.max_total_samples)
+                                opts.max_total_samples,
+                                rt=dscene.rt if opts.lookup == "device" else None)
         self.traced = np.zeros(len(self.pixels), np.int64)  # rays traced per record
         self.n_records = 0
         self.traced_by = {}
@@ -320,6 +328,7 @@ class _SDRCRun:
                            "median_tolerance_rad": float(np.median(a)) if len(a) else 0.0}
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "tolerance": self.o.tolerance, "miss_policy": self.o.miss_policy,
+                "lookup": self.o.lookup,
                 "radius_scale": self.o.radius_scale, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
                 "max_total_samples": self.o.max_total_samples,
