@@ -138,8 +138,6 @@ def test_mc_rejects_zero_negative_and_non_finite_effort(effort):
         get_method("mc").estimate(None, None, effort)  # refused before any device work
 
 
-@pytest.mark.xfail(strict=True, reason="glossy_methods.check_effort has no upper bound: an absurd "
-                   "MC effort reaches np.int32 and raises OverflowError (lead: add a cap)")
 def test_mc_rejects_absurd_effort(rt):
     scene = glossy_furnace(LOBES[0][0], 2)
     ds = DeviceScene(rt, scene)

@@ -27,10 +27,14 @@ class GlossyMethod(Protocol):
         ...
 
 
+# Far beyond any useful effort (MC: rays per shading point), and within the kernels' int32 counts.
+MAX_EFFORT = 1e5
+
+
 def check_effort(effort: float) -> float:
     effort = float(effort)
-    if not (math.isfinite(effort) and effort > 0):
-        raise ValueError(f"effort must be a finite number > 0, got {effort!r}")
+    if not (math.isfinite(effort) and 0 < effort <= MAX_EFFORT):
+        raise ValueError(f"effort must be a finite number in (0, {MAX_EFFORT:g}], got {effort!r}")
     return effort
 
 
