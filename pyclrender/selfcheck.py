@@ -17,7 +17,8 @@ from .device import Runtime
 # Modules whose import registers their checks, in the order the table lists them.
 _MODULES = ("pyclrender.core.rng", "pyclrender.core.sampling", "pyclrender.core.brdf",
             "pyclrender.core.sh", "pyclrender.accel.device_bvh",
-            "pyclrender.integrators.checks", "pyclrender.compression.bounds")
+            "pyclrender.integrators.checks", "pyclrender.compression.bounds",
+            "pyclrender.prt.transfer")
 
 _CHECKS: dict = {}
 

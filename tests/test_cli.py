@@ -89,3 +89,28 @@ def test_bench_lpca_writes_both_tables(tmp_path, capsys):
     assert lpca[0] == ("dataset,vectors,dim,k,n,init,brute_s,sortcluster_s,speedup,"
                        "skipped_fraction,pca_s,iterations,phi")
     assert len(lpca) == 5 and len(seeding) == 1 + 4 * 2
+
+
+def test_bench_prt_writes_csv(tmp_path, capsys):
+    import trimesh
+    mesh = tmp_path / "ball.ply"
+    trimesh.creation.icosphere(subdivisions=1).export(mesh)
+    assert main(["bench", "prt", "--mesh", str(mesh), "--orders", "2", "--samples", "32",
+                 "--device", "pocl", "--out", str(tmp_path)]) == 0
+    lines = (tmp_path / "prt.csv").read_text().splitlines()
+    assert lines[0] == "mesh,type,order,vertices,samples,bounces,seconds,mrays_per_s,device"
+    assert len(lines) == 3  # diffuse and glossy
+    assert main(["bench", "prt", "--mesh", str(tmp_path / "none.ply")]) == 2
+
+
+def test_precompute_and_relight_are_commands(tmp_path, capsys):
+    import trimesh
+    mesh = tmp_path / "ball.ply"
+    trimesh.creation.icosphere(subdivisions=1).export(mesh)
+    prt = tmp_path / "ball.prt"
+    assert main(["precompute", str(mesh), "--type", "diffuse", "--order", "2", "--samples", "32",
+                 "--device", "pocl", "-o", str(prt)]) == 0
+    out = tmp_path / "ball.exr"
+    assert main(["relight", str(prt), "--env", "constant:1,1,1", "--width", "16", "--height",
+                 "16", "--device", "pocl", "-o", str(out)]) == 0
+    assert out.is_file() and out.with_suffix(".png").is_file()

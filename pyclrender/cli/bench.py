@@ -40,6 +40,17 @@ def register(sub, add_device_option) -> None:
     from . import bench_glossy
     bench_glossy.add_parser(bsub, add_device_option)
 
+    q = bsub.add_parser("prt", help="PRT precompute time and rays/s on the horse and bunny")
+    add_device_option(q)
+    q.add_argument("--mesh", action="append", default=[], metavar="FILE",
+                   help="mesh to time (repeatable; default: the shared horse and bunny)")
+    q.add_argument("--orders", default="4,5,6", help="SH orders (bands), comma-separated")
+    q.add_argument("--samples", type=int, default=1024, help="directions per vertex")
+    q.add_argument("--bounces", type=int, default=0)
+    q.add_argument("--out", metavar="DIR", help="write DIR/prt.csv")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(run=run_prt)
+
     c = bsub.add_parser("lpca", help="SortCluster-LPCA vs brute force, and seeding")
     add_device_option(c)
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
@@ -173,3 +184,29 @@ def run_lpca(args) -> int:
     if args.out:
         print(f"wrote {out / 'lpca.csv'} and {out / 'seeding.csv'}")
     return 0
+
+
+def run_prt(args) -> int:
+    import sys
+
+    from ..benchmarks.prt import COLUMNS, bench_prt
+    from . import UsageError
+    _positive(samples=args.samples)
+    try:
+        orders = [int(o) for o in args.orders.split(",")]
+    except ValueError:
+        raise UsageError(f"--orders {args.orders!r}: expected integers like 4,5,6") from None
+    meshes = [Path(m) for m in args.mesh] or [shared_data("meshes", "horse.ply"),
+                                                shared_data("meshes", "stanford-bunny.obj")]
+    if any(m is None or not m.is_file() for m in meshes):
+        raise UsageError("mesh not found: pass --mesh FILE (the default is the horse and bunny "
+                         "of ../shared/data/meshes beside the project root)")
+    rt = get_runtime(args.device)
+    try:
+        rows = bench_prt(rt, meshes, orders=orders, samples=args.samples, bounces=args.bounces,
+                         progress=lambda m: print(m, file=sys.stderr, flush=True))
+    finally:
+        rt.close()
+    return _report(rows, COLUMNS, args, "prt",
+                   f"bench prt on {rt.name}: {args.samples} directions a vertex, "
+                   f"{args.bounces} bounces")
