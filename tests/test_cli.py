@@ -114,3 +114,10 @@ def test_precompute_and_relight_are_commands(tmp_path, capsys):
     assert main(["relight", str(prt), "--env", "constant:1,1,1", "--width", "16", "--height",
                  "16", "--device", "pocl", "-o", str(out)]) == 0
     assert out.is_file() and out.with_suffix(".png").is_file()
+    # the transfer vectors are a data set for bench lpca
+    assert main(["bench", "lpca", "--prt", str(prt), "--no-synthetic", "--clusters", "3",
+                 "--components", "1", "--seeds", "1", "--inits", "random,sortmeans++R2",
+                 "--device", "pocl", "--out", str(tmp_path)]) == 0
+    rows = (tmp_path / "lpca.csv").read_text().splitlines()[1:]
+    assert len(rows) == 2 and all(r.startswith("ball-diffuse-order2,42,4,") for r in rows)
+    assert main(["bench", "lpca", "--no-synthetic"]) == 2

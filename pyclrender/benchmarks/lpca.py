@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Callable, Iterable, Optional
 
+from pathlib import Path
+
 import numpy as np
 
 from ..compression.bench import (LPCA_COLUMNS, SEEDING_COLUMNS, lpca_rows, seeding_rows,
@@ -17,21 +19,38 @@ from ..device import Runtime
 __all__ = ["LPCA_COLUMNS", "SEEDING_COLUMNS", "bench_lpca"]
 
 
+INITS = ("random", "kmeans++", "sortmeans++R1", "sortmeans++R2")
+
+
 def bench_lpca(rt: Optional[Runtime], datasets: Iterable[tuple], n_clusters: int,
-               n_components: int, seeds: Iterable[int] = range(5),
-               progress: Optional[Callable[[str], None]] = None) -> tuple:
+               n_components: int, seeds: Iterable[int] = range(5), inits: Iterable[str] = INITS,
+               max_iter: int = 100, progress: Optional[Callable[[str], None]] = None) -> tuple:
     """(lpca rows, seeding rows) for each (X, name) in ``datasets``."""
     lpca, seeding = [], []
+    inits, seeds = tuple(inits), tuple(seeds)
     for X, name in datasets:
         X = np.asarray(X)
         if progress:
             progress(f"{name}: {X.shape[0]:,} x {X.shape[1]} brute vs sortcluster")
-        lpca += lpca_rows(X, name, n_clusters, n_components,
-                          inits=("random", "kmeans++", "sortmeans++R1", "sortmeans++R2"), rt=rt)
+        lpca += lpca_rows(X, name, n_clusters, n_components, inits=inits, rt=rt,
+                          max_iter=max_iter)
         if progress:
             progress(f"{name}: seeding over seeds {list(seeds)}")
-        seeding += seeding_rows(X, name, n_clusters, n_components, seeds=seeds, rt=rt)
+        seeding += seeding_rows(X, name, n_clusters, n_components, inits=inits, seeds=seeds,
+                                rt=rt, max_iter=max_iter)
     return lpca, seeding
+
+
+def prt_dataset(path) -> tuple:
+    """(X, name) from a ``.prt`` folder: one row a vertex, its transfer vector or matrix
+    flattened (float64), named after the mesh, type and order."""
+    from ..prt.storage import load_transfer
+    data = load_transfer(path)
+    X = np.asarray(data.transfer, dtype=np.float64).reshape(len(data.transfer), -1)
+    meta = data.meta
+    mesh = Path(str(meta.get("source") or path)).stem
+    kind = meta.get("spec", {}).get("kind", "prt")
+    return X, f"{mesh}-{kind}-order{meta.get('order', '?')}"
 
 
 def default_datasets(quick: bool, vectors: int = 20000, dim: int = 128) -> list:

@@ -56,6 +56,13 @@ def register(sub, add_device_option) -> None:
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
     c.add_argument("--components", type=int, default=6, help="n (default 6)")
     c.add_argument("--seeds", type=int, default=5, help="seeds per init in seeding.csv")
+    c.add_argument("--prt", action="append", default=[], metavar="NAME.prt",
+                   help="also benchmark this precomputed transfer, one vector a vertex "
+                        "(repeatable); --no-synthetic to leave the synthetic set out")
+    c.add_argument("--no-synthetic", action="store_true")
+    c.add_argument("--inits", default="random,kmeans++,sortmeans++R1,sortmeans++R2",
+                   help="seedings to compare (comma-separated)")
+    c.add_argument("--max-iter", type=int, default=100, help="LPCA iterations at most")
     c.add_argument("--vectors", type=int, default=20000, help="synthetic set size (default 20000)")
     c.add_argument("--dim", type=int, default=128, help="synthetic set dimension (default 128)")
     c.add_argument("--quick", action="store_true", help="a small synthetic set (4000 x 64)")
@@ -158,13 +165,24 @@ def run_lpca(args) -> int:
 
     from ..benchmarks.csvout import ensure_dir, format_table, write_csv
     from ..benchmarks.lpca import LPCA_COLUMNS, SEEDING_COLUMNS, bench_lpca, default_datasets
+    from ..compression.bench import SEEDINGS
+    from . import UsageError
     _positive(clusters=args.clusters, components=args.components, seeds=args.seeds,
-              vectors=args.vectors, dim=args.dim)
-    datasets = default_datasets(args.quick, args.vectors, args.dim)
+              vectors=args.vectors, dim=args.dim, max_iter=args.max_iter)
+    inits = [i.strip() for i in args.inits.split(",") if i.strip()]
+    unknown = [i for i in inits if i not in SEEDINGS]
+    if unknown or not inits:
+        raise UsageError(f"--inits: unknown {unknown or inits}; choose from {', '.join(SEEDINGS)}")
+    datasets = [] if args.no_synthetic else default_datasets(args.quick, args.vectors, args.dim)
+    for path in args.prt:
+        from ..benchmarks.lpca import prt_dataset
+        datasets.append(prt_dataset(path))
+    if not datasets:
+        raise UsageError("no data set: drop --no-synthetic or give --prt NAME.prt")
     rt = None if args.no_device else get_runtime(args.device)
     try:
         lpca, seeding = bench_lpca(rt, datasets, args.clusters, args.components,
-                                   seeds=range(args.seeds),
+                                   seeds=range(args.seeds), inits=inits, max_iter=args.max_iter,
                                    progress=lambda m: print(m, file=sys.stderr, flush=True))
     finally:
         if rt is not None:
