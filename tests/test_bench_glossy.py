@@ -19,7 +19,7 @@ from pyclrender.device import all_devices, is_pocl
 from pyclrender.imageio import read_exr
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer
-from pyclrender.integrators.glossy_methods import REGISTRY
+from pyclrender.integrators.glossy_methods import MAX_EFFORT, REGISTRY
 from pyclrender.scene import load_scene
 from pyclrender.scene.errors import SceneError
 
@@ -208,6 +208,7 @@ def test_calibration_predicts_the_effort_of_a_linear_cost():
     m = CostModel()
     m.add(10, 1.0)
     assert m.effort_for(2.0) == pytest.approx(20.0)  # one point: proportional
+    assert m.effort_for(1e9) == MAX_EFFORT          # never an effort the methods refuse
 
 
 def test_a_run_off_its_budget_is_redone_once_at_the_rescaled_effort(monkeypatch):

@@ -36,7 +36,7 @@ import numpy as np
 from ..imageio import atomic_path, write_exr
 from ..integrators.device_scene import DeviceScene
 from ..integrators.glossy import compute_gbuffer
-from ..integrators.glossy_methods import REGISTRY, get_method
+from ..integrators.glossy_methods import MAX_EFFORT, REGISTRY, get_method
 from ..scene import load_scene
 from .csvout import ensure_dir, write_csv
 from .glossy_charts import glossiest_window, plot_crops, plot_error_vs_time
@@ -139,9 +139,10 @@ class CostModel:
         return 0.0, float(t[i] / e[i])
 
     def effort_for(self, seconds: float) -> float:
-        """The effort predicted to take ``seconds`` (at least ``min_effort``)."""
+        """The effort predicted to take ``seconds``, within [min_effort, MAX_EFFORT] (a run capped
+        at MAX_EFFORT finishes early and says so in its time)."""
         a, b = self.fit()
-        return max((seconds - a) / b, self.min_effort)
+        return min(max((seconds - a) / b, self.min_effort), MAX_EFFORT)
 
 
 def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6) -> CostModel:
@@ -159,7 +160,7 @@ def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6)
         if 0.5 * target_s <= t <= 2.0 * target_s:
             break
         last = (effort, t)
-        effort *= float(np.clip(target_s / max(t, 1e-4), 1 / 16, 16))
+        effort = min(effort * float(np.clip(target_s / max(t, 1e-4), 1 / 16, 16)), MAX_EFFORT)
     return model
 
 
@@ -179,7 +180,7 @@ def _timed_run(method, model: CostModel, budget: float, dscene, gbuf, seed: int)
         on_budget = abs(wall / budget - 1) <= RETRY_TOLERANCE
         if on_budget or len(attempts) == MAX_ATTEMPTS or effort <= model.min_effort:
             return res, effort, wall, attempts
-        effort = max(effort * budget / wall, model.min_effort)
+        effort = min(max(effort * budget / wall, model.min_effort), MAX_EFFORT)
 
 
 def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps) -> list:
