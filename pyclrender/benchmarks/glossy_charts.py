@@ -43,6 +43,7 @@ def exposure_for(image: np.ndarray, percentile: float = 99.0) -> float:
 def plot_error_vs_time(path, rows: Sequence[Mapping], title: str) -> None:
     """relMSE of the glossy term and of the beauty against time, log-log, a curve per method."""
     plt = _pyplot()
+    from matplotlib.ticker import FuncFormatter, NullFormatter
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     methods = list(dict.fromkeys(r["method"] for r in rows))
     for ax, col, label in ((axes[0], "relmse_glossy", "relative MSE, glossy term"),
@@ -53,7 +54,10 @@ def plot_error_vs_time(path, rows: Sequence[Mapping], title: str) -> None:
             if pts:
                 t, e = zip(*pts)
                 ax.loglog(t, e, marker="o", label=m)
-        ax.set_xlabel("time (s)")
+        ax.set_xticks(sorted({r["budget_s"] for r in rows}))   # ticks at the budgets
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel("time (s); ticks at the budgets")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
