@@ -1,11 +1,14 @@
-"""SDRC: L-tree lookups against brute force, caps, the lobe samples against the MC kernel, a
-furnace through the estimator, convergence along the effort ladder, a tiny memory cap, corners,
-no black pixels, determinism and bad input."""
+"""SDRC: L-tree lookups against brute force, caps, the lobe samples against the MC kernel, the
+distance probes, a furnace through the estimator, convergence along the effort ladder, the chess
+board's reflections of the pieces (the parallax bias of issue 4), a tiny memory cap, corners, no
+black pixels, determinism and bad input."""
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from pyclrender.cache.sdrc import SDRC, expand_pairs, rank_within
-from pyclrender.cache.sdrc_lobe import glossy_pixels, sample_lobes
+from pyclrender.cache.sdrc_lobe import glossy_pixels, probe_directions, sample_lobes
 from pyclrender.cache.sdrc_ltree import (LTreeStore, chord_to_angle, nearest_device,
                                          nearest_kdtree, octahedral_cells)
 from pyclrender.core.brdf import material_albedo_numpy
@@ -148,6 +151,22 @@ def furnace_expectation(scene, material, g, albedo=0.5, emission=0.5):
     return on, np.interp(np.arccos(cos), table_t, table) * albedo * emission / (1 - albedo)
 
 
+def test_probe_directions_follow_the_widened_phong_lobe_about_the_mirror_direction():
+    """The probes are stratified samples of cos^e about the view's mirror direction, whose mean
+    cosine to the axis is (e + 1) / (e + 2) (analytic)."""
+    n = 6
+    wo = unit(np.array([[0.3, 0.2, 1.0]] * n))
+    nrm = np.tile([0.0, 0.0, 1.0], (n, 1))
+    g = SimpleNamespace(shading_normal=nrm, wo=wo)
+    expo = np.array([1.0, 1.0, 5.0, 5.0, 40.0, 40.0])
+    d = probe_directions(g, np.arange(n), expo, 1024)
+    assert d.shape == (n, 1024, 3)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=2), 1.0, atol=1e-12)
+    axis = 2 * wo[:, 2:3] * nrm - wo
+    cos = np.einsum("pnj,pj->pn", d, axis)
+    np.testing.assert_allclose(cos.mean(1), (expo + 1) / (expo + 2), atol=3e-3)
+
+
 FURNACE_BALLS = [M.phong("phong-30", 1.0, 30), M.ward("ward-0.1", 0.8, 0.1)]
 
 
@@ -224,6 +243,31 @@ def test_sdrc_converges_along_the_effort_ladder_and_never_leaves_black_pixels(rt
     assert tol[0] > tol[1] > tol[2] > 0  # sharper lobes, tighter tolerances
 
 
+def test_sdrc_reflections_of_the_chess_pieces_in_the_board_are_not_darkened(rt):
+    """Issue 4: a record on the board whose narrow lobe missed every piece had d = inf, so the
+    largest radius, and lent its black sky to neighbours whose lobes hit a piece; the board's
+    glossy term came out 0.47-0.67 of the reference at effort 2 and 8 whatever the seed (a
+    bias, flat along the effort ladder). With the nearest seed or probe hit setting the radius
+    it is within 0.85-1.16 (seeds 1-3 measured 0.98-1.04 at effort 8)."""
+    if rt.oclgrind:
+        pytest.skip("needs a converged reference; too slow on Oclgrind")
+    scene = load_scene("chess").with_resolution(40, 30)
+    ds = DeviceScene(rt, scene)
+    g = compute_gbuffer(ds)
+    ref = np.mean([glossy_mc(ds, g, 1024, seed=60 + s).image for s in range(2)], axis=0)
+    names = [m.name for m in scene.materials]
+    board = np.isin(g.material, [names.index("board-light"), names.index("board-dark")])
+    assert board.sum() > 200
+    want = ref.reshape(-1, 3)[board].mean()
+    r = SDRC().estimate(ds, g, 8, seed=1)
+    assert r.parameters["traced"]["probe"] > 0
+    got = r.image.reshape(-1, 3)[board].mean()
+    assert 0.85 < got / want < 1.15, got / want
+    # MC at the same samples per pixel passes the same bound: the bound is not below the noise
+    mc = glossy_mc(ds, g, SDRC().samples_per_pixel(8), seed=1).image.reshape(-1, 3)[board]
+    assert 0.85 < mc.mean() / want < 1.15
+
+
 def test_sdrc_under_a_tiny_memory_cap_still_renders_correctly(rt):
     if rt.oclgrind:
         pytest.skip("too slow on Oclgrind")
@@ -287,6 +331,8 @@ def test_bad_effort_is_a_clear_error(effort):
 @pytest.mark.parametrize("option", [{"tolerance": 0}, {"waves": 0}, {"waves": 1.5},
                                     {"max_samples_per_record": 0}, {"radius_scale": -1},
                                     {"r_min_px": 5, "r_max_px": 2}, {"miss_policy": "some"},
+                                    {"probe_rays": -1}, {"probe_rays": 2.5},
+                                    {"probe_widening": 0},
                                     {"lookup": "gpu"}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):

@@ -3,9 +3,14 @@ the glossy term, batched: records placed in rounds, then directional lazy evalua
 
 1. Records (position, normal, validity radius) are placed on the glossy pixels in rounds
    (:func:`pyclrender.cache.records.place_records`). A new record at pixel q is seeded with q's own
-   lobe samples, traced from q; its radius is R = a d_hm min(1, sigma_f) (d_hm the harmonic mean
-   hit distance of the seeds, sigma_f the lobe width), clamped to pixel footprints and against
-   neighbours (design notes, ``shared/notes/sdrc.md``).
+   lobe samples, traced from q; its radius is R = a d_min min(1, sigma_f) (sigma_f the lobe
+   width), clamped to pixel footprints and against neighbours (design notes,
+   ``shared/notes/sdrc.md``). d_min is the nearest hit of the seeds and of a few probe rays in
+   the lobe widened ``probe_widening`` times (traced one bounce deep, for the distance only).
+   Why the minimum and the probes: with the harmonic mean of the seeds alone, a record on the
+   chess board whose narrow lobe missed every piece (d = inf) got the largest radius, and served
+   neighbours whose lobes do hit a piece with the black sky it saw: the board's reflections of
+   the pieces came out 40-70% too dark at every effort (a bias floor, not noise).
 2. Pixels are split into interleaved waves (by a seeded hash of the pixel index, so later waves
    reuse what earlier ones traced). For each lobe sample w_j of a pixel and each record k with
    positive weight whose tangent plane w_j is above, the record's stored sample nearest to w_j
@@ -35,7 +40,7 @@ from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
 from .records import (WeightRule, check_positive, contributions, lobe_width,
                       phong_equivalent_exponent, pixel_footprint, place_records,
                       point_priorities, strongest, trace_padded)
-from .sdrc_lobe import derived_seed, glossy_pixels, sample_lobes
+from .sdrc_lobe import derived_seed, glossy_pixels, probe_directions, sample_lobes
 from .sdrc_ltree import LTreeStore, cell_keys, octahedral_cells
 
 MAX_SAMPLES_PER_PIXEL = 4096
@@ -77,7 +82,12 @@ class SDRC:
         kappa of the angular tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
         1 / (M pdf_j).
     radius_scale : float, default 0.5
-        a in R = a d_hm min(1, sigma_f).
+        a in R = a d_min min(1, sigma_f).
+    probe_rays : int, default 16
+        Distance probes a record, in its lobe widened ``probe_widening`` times (exponent
+        divided by it); 0: the seeds alone set d_min.
+    probe_widening : float, default 16
+        Exponent divisor of the probe lobe (16: four times the lobe's angular width).
     r_min_px, r_max_px : float, default 0.5 and 16
         Radius bounds in pixel footprints at the record. Below one footprint a record serves
         only its own pixel: on sharp lobes the BRDF-aware radius is that small, and a larger
@@ -108,7 +118,8 @@ class SDRC:
 
     def __init__(self, samples_per_effort: float = 8.0, oversampling: int = 1,
                  tolerance: float = 1.5,
-                 radius_scale: float = 0.5, r_min_px: float = 0.5, r_max_px: float = 16.0,
+                 radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
+                 r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, miss_policy: str = "best",
                  max_samples_per_record: Optional[int] = None,
@@ -118,6 +129,8 @@ class SDRC:
         self.oversampling = oversampling
         self.tolerance = tolerance
         self.radius_scale = radius_scale
+        self.probe_rays = probe_rays
+        self.probe_widening = probe_widening
         self.r_min_px = r_min_px
         self.r_max_px = r_max_px
         self.coverage = coverage
@@ -131,11 +144,14 @@ class SDRC:
         self.max_depth = max_depth
 
     def _check(self) -> None:
-        for name in ("samples_per_effort", "tolerance", "radius_scale", "r_min_px", "r_max_px",
-                     "coverage", "normal_deg"):
+        for name in ("samples_per_effort", "tolerance", "radius_scale", "probe_widening",
+                     "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             check_positive(name, getattr(self, name), integer=True)
+        if not (isinstance(self.probe_rays, (int, np.integer)) and not isinstance(
+                self.probe_rays, bool) and self.probe_rays >= 0):
+            raise ValueError(f"probe_rays must be an integer >= 0, got {self.probe_rays!r}")
         for name in ("max_samples_per_record", "max_total_samples"):
             check_positive(name, getattr(self, name), integer=True, allow_none=True)
         if self.lookup not in ("device", "host"):
@@ -192,9 +208,10 @@ class _SDRCRun:
         self.traced_by = {}
         self.pairs = 0
 
-    def _trace(self, origins, normals, dirs, ids, samples, kind: str):
+    def _trace(self, origins, normals, dirs, ids, samples, kind: str,
+               max_depth: Optional[int] = None):
         L, t, rays = trace_padded(self.ds, origins, normals, dirs, ids, samples,
-                                  derived_seed(self.seed, 2), self.o.max_depth)
+                                  derived_seed(self.seed, 2), max_depth or self.o.max_depth)
         self.rays += rays
         self.traced_by[kind] = self.traced_by.get(kind, 0) + len(L)
         return L, t
@@ -210,6 +227,7 @@ class _SDRCRun:
         self.count = np.bincount(local, minlength=len(P))
         self.start = np.cumsum(self.count) - self.count
         self.sigma = np.array([lobe_width(m) for m in self.scene.materials])
+        self.n_eq = np.array([phong_equivalent_exponent(m) for m in self.scene.materials])
         pos = g.position[P].astype(np.float64)
         nrm = g.shading_normal[P].astype(np.float64)
         fp = pixel_footprint(self.scene.camera, g.distance[P])
@@ -244,15 +262,28 @@ class _SDRCRun:
         L, t = self._trace(p, ng, self.s.direction[row], rec, samples, "seed")
         self.traced[k] = np.bincount(pair, minlength=len(idx))
         self.store.insert(rec, self.s.direction[row], L, t)
-        d_hm = np.full(len(idx), np.inf)
-        has = np.bincount(pair, minlength=len(idx)) > 0
-        if has.any():
-            inv = np.where(np.isfinite(t), 1.0 / np.maximum(t, 1e-30), 0.0)
-            m = np.bincount(pair, weights=inv, minlength=len(idx))[has] / np.bincount(
-                pair, minlength=len(idx))[has]
-            d_hm[has] = np.where(m > 0, 1.0 / np.maximum(m, 1e-300), np.inf)
+        d_min = np.full(len(idx), np.inf)
+        np.minimum.at(d_min, pair, t)  # a miss is t = inf
+        d_min = np.minimum(d_min, self._probe_distance(idx, k))
         sigma = np.minimum(1.0, self.sigma[self.g.material[P[idx]]])
-        return self.o.radius_scale * d_hm * sigma
+        return self.o.radius_scale * d_min * sigma
+
+    def _probe_distance(self, idx: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Nearest hit of the probe rays of new records k at pixels P[idx] (inf: none hit)."""
+        n = int(self.o.probe_rays)
+        if n == 0 or len(idx) == 0:
+            return np.full(len(idx), np.inf)
+        px = self.pixels[idx]
+        expo = np.maximum(1.0, self.n_eq[self.g.material[px]] / self.o.probe_widening)
+        dirs = probe_directions(self.g, px, expo, n).reshape(-1, 3)
+        ng = np.repeat(self.g.geometric_normal[px].astype(np.float64), n, axis=0)
+        up = np.einsum("ij,ij->i", dirs, ng) > 1e-4  # a probe cannot leave below the surface
+        t = np.full(len(dirs), np.inf)
+        # their own sample indices (from 2**30) keep them apart from the seeds' and misses'
+        samples = (1 << 30) + np.tile(np.arange(n), len(idx))
+        _, t[up] = self._trace(np.repeat(self.g.position[px], n, axis=0)[up], ng[up], dirs[up],
+                               np.repeat(k, n)[up], samples[up], "probe", max_depth=1)
+        return t.reshape(len(idx), n).min(axis=1)
 
     def _wave(self, pi, pk, pw, wave_pixels, image) -> None:
         """Directional lazy evaluation for the pixel-record pairs (pi, pk, pw) of one wave."""
@@ -329,7 +360,8 @@ class _SDRCRun:
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "tolerance": self.o.tolerance, "miss_policy": self.o.miss_policy,
                 "lookup": self.o.lookup,
-                "radius_scale": self.o.radius_scale, "waves": self.o.waves,
+                "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,
+                "probe_widening": self.o.probe_widening, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
                 "max_total_samples": self.o.max_total_samples,
                 "stored_samples": self.store.size, "lookups": self.queries,

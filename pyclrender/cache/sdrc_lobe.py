@@ -16,7 +16,7 @@ import numpy as np
 from ..core.brdf import glossy_numpy
 from ..core.frame import frame_numpy, to_local_numpy, to_world_numpy
 from ..core.rng import uniform_numpy
-from ..core.sampling import sample_numpy
+from ..core.sampling import sample_numpy, sample_phong_lobe_numpy
 
 _LOBE_KIND = {1: "phong", 2: "ward", 3: "ggx"}  # material record lobe code -> sampler kind
 
@@ -96,3 +96,28 @@ def sample_lobes(records: np.ndarray, gbuf, pixels: np.ndarray, n: int, seed: in
     w = world[pi, sj]
     return LobeSamples(pixels[pi], sj.astype(np.int64), w / np.linalg.norm(w, axis=1)[:, None],
                        weight, pdf[pi, sj], n)
+
+
+def probe_directions(gbuf, pixels: np.ndarray, exponents: np.ndarray, n: int) -> np.ndarray:
+    """``n`` stratified directions per pixel of a Phong lobe about the mirror direction of the
+    view, with exponent ``exponents`` (one a pixel), shape (len(pixels), n, 3), world space.
+
+    SDRC traces them from a new record only for their hit distances: a lobe widened a few times
+    finds the geometry that a neighbouring point's lobe would see (the record's own lobe can miss
+    a nearby object that the lobe of a point a little way off hits).
+    """
+    pixels = np.asarray(pixels, np.int64)
+    ns = gbuf.shading_normal[pixels].astype(np.float64)
+    ns /= np.linalg.norm(ns, axis=1, keepdims=True)
+    wo = gbuf.wo[pixels].astype(np.float64)
+    axis = 2.0 * np.einsum("ij,ij->i", wo, ns)[:, None] * ns - wo
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    u = stratified_uniforms(n)
+    exponents = np.asarray(exponents, np.float64)
+    dirs = np.zeros((len(pixels), n, 3))
+    for e in np.unique(exponents):
+        sel = exponents == e
+        d, _ = sample_phong_lobe_numpy(np.broadcast_to(u, (int(sel.sum()), n, 2)),
+                                       axis[sel][:, None], float(e))
+        dirs[sel] = d
+    return dirs
