@@ -24,16 +24,21 @@ INITS = ("random", "kmeans++", "sortmeans++R1", "sortmeans++R2")
 
 def bench_lpca(rt: Optional[Runtime], datasets: Iterable[tuple], n_clusters: int,
                n_components: int, seeds: Iterable[int] = range(5), inits: Iterable[str] = INITS,
-               max_iter: int = 100, progress: Optional[Callable[[str], None]] = None) -> tuple:
-    """(lpca rows, seeding rows) for each (X, name) in ``datasets``."""
+               max_iter: int = 100, progress: Optional[Callable[[str], None]] = None,
+               lpca_done: Optional[Callable[[list], None]] = None) -> tuple:
+    """(lpca rows, seeding rows) for each (X, name) in ``datasets``; ``lpca_done`` is given the
+    classification rows as soon as they exist, before the (longer) seeding runs."""
     lpca, seeding = [], []
     inits, seeds = tuple(inits), tuple(seeds)
+    datasets = [(np.asarray(X), name) for X, name in datasets]
     for X, name in datasets:
-        X = np.asarray(X)
         if progress:
             progress(f"{name}: {X.shape[0]:,} x {X.shape[1]} brute vs sortcluster")
         lpca += lpca_rows(X, name, n_clusters, n_components, inits=inits, rt=rt,
                           max_iter=max_iter)
+    if lpca_done:
+        lpca_done(lpca)
+    for X, name in datasets:
         if progress:
             progress(f"{name}: seeding over seeds {list(seeds)}")
         seeding += seeding_rows(X, name, n_clusters, n_components, inits=inits, seeds=seeds,

@@ -179,17 +179,22 @@ def run_lpca(args) -> int:
         datasets.append(prt_dataset(path))
     if not datasets:
         raise UsageError("no data set: drop --no-synthetic or give --prt NAME.prt")
+    out = Path(ensure_dir(args.out)) if args.out else None
+
+    def lpca_done(rows):  # written before the seeding runs, which take longer
+        if out is not None:
+            write_csv(out / "lpca.csv", rows, LPCA_COLUMNS)
+
     rt = None if args.no_device else get_runtime(args.device)
     try:
         lpca, seeding = bench_lpca(rt, datasets, args.clusters, args.components,
                                    seeds=range(args.seeds), inits=inits, max_iter=args.max_iter,
-                                   progress=lambda m: print(m, file=sys.stderr, flush=True))
+                                   progress=lambda m: print(m, file=sys.stderr, flush=True),
+                                   lpca_done=lpca_done)
     finally:
         if rt is not None:
             rt.close()
-    if args.out:
-        out = Path(ensure_dir(args.out))
-        write_csv(out / "lpca.csv", lpca, LPCA_COLUMNS)
+    if out is not None:
         write_csv(out / "seeding.csv", seeding, SEEDING_COLUMNS)
     if args.json:
         print(json.dumps({"lpca": lpca, "seeding": seeding}, indent=2))
