@@ -63,14 +63,25 @@ def _fix_empty(X, labels, means, components, k) -> tuple:
 
 def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str, strategy: str,
                     max_iter: int, tol: float, rng: np.random.Generator,
-                    rt: Runtime = None, sortmeans_reading: str = "R2") -> Iterator[IterationState]:
+                    rt: Runtime = None, sortmeans_reading: str = "R2",
+                    resume_from: Optional[IterationState] = None) -> Iterator[IterationState]:
     """Run LPCA on validated float64 data X (N, D); yield the state after every iteration.
 
     Stops when the labels no longer change (that state has ``converged=True`` and repeats the
     model), when the relative fall of phi is below ``tol``, or after ``max_iter`` iterations.
+
+    ``resume_from``: a state this generator yielded earlier (for the same X and settings, e.g.
+    reloaded from a checkpoint with its float64 arrays unchanged); the run goes on with the
+    iteration after it and yields exactly what an uninterrupted run would have. ``rng`` is only
+    drawn from by the seeding, so it is not needed past iteration 0.
     """
     k, m = n_clusters, n_components
     x_sq = np.einsum("ij,ij->i", X, X)
+    if resume_from is not None:
+        if resume_from.converged:
+            return
+        yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, resume_from)
+        return
     t0 = time.perf_counter()
     labels, _ = initial_partition(X, k, init, rng, sortmeans_reading)
     labels = np.asarray(labels, dtype=np.int64)
@@ -82,8 +93,16 @@ def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str
     means, comps, used = fit_subspaces(X, labels, k, m, previous_means=start_means)
     pca_s = time.perf_counter() - t0
     phi = objective_raw(X, labels, means, comps)
-    yield IterationState(0, labels, means, comps, used, phi, None, seed_s, pca_s, len(X), n_re)
-    for it in range(1, max_iter + 1):
+    state = IterationState(0, labels, means, comps, used, phi, None, seed_s, pca_s, len(X), n_re)
+    yield state
+    yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, state)
+
+
+def _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, start: IterationState):
+    """Classification rounds after ``start``: everything a round needs is in the state."""
+    labels, means, comps, used, phi = (start.labels, start.means, start.components,
+                                       start.n_components, start.phi_raw)
+    for it in range(start.iteration + 1, max_iter + 1):
         t0 = time.perf_counter()
         new, stats = classify(strategy, X, x_sq, means, comps, previous=labels, rt=rt)
         classify_s = time.perf_counter() - t0

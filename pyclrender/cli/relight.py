@@ -1,4 +1,8 @@
-"""``pyclrender relight NAME.prt --env MAP -o out.exr``: an image of stored transfer, relit."""
+"""``pyclrender relight NAME.prt --env MAP -o out.exr``: an image of stored transfer, relit.
+
+``NAME.cpca`` (from ``pyclrender compress``) is relit from its compressed form: the lighting is
+projected once per cluster, then every vertex sums its cluster's projections by its coefficients.
+"""
 from __future__ import annotations
 
 import argparse
@@ -13,8 +17,10 @@ from ..device import get_runtime
 
 
 def register(sub, add_device_option) -> None:
-    p = sub.add_parser("relight", help="relight a NAME.prt folder under an environment (EXR+PNG)")
-    p.add_argument("prt", help="a NAME.prt folder made by `pyclrender precompute`")
+    p = sub.add_parser("relight", help="relight a NAME.prt or NAME.cpca folder under an "
+                                       "environment (EXR+PNG)")
+    p.add_argument("prt", help="a NAME.prt folder made by `pyclrender precompute`, or a NAME.cpca "
+                               "folder made by `pyclrender compress`")
     p.add_argument("--env", required=True,
                    help="lat-long environment map (.exr, .hdr) or constant:R,G,B")
     p.add_argument("--rotate", type=float, default=0.0,
@@ -60,6 +66,7 @@ def run(args) -> int:
     from ..prt.lighting import parse_environment, rotate_lighting, rotation_about_y
     from ..prt.mesh import load_prt_mesh
     from ..prt.relight import exit_radiance, render_relit
+    from ..prt.compressed import CompressedFileError, load_compressed
     from ..prt.storage import TransferFileError, load_transfer
     from ..scene.camera import Camera
     from ..scene.errors import SceneError
@@ -75,10 +82,18 @@ def run(args) -> int:
         raise UsageError(f"--rotate must be a finite number of degrees, got {args.rotate}")
     try:
         mesh = load_prt_mesh(args.mesh) if args.mesh else None
-        data = load_transfer(args.prt, mesh=mesh)
+        compressed = Path(args.prt).suffix == ".cpca"
+        if compressed:
+            data = load_compressed(args.prt)
+            if mesh is not None and mesh.digest() != data.meta["source"]["mesh_hash"]:
+                raise CompressedFileError(f"{args.prt}: compressed from transfer of another mesh, "
+                                          f"not {args.mesh}")
+        else:
+            data = load_transfer(args.prt, mesh=mesh)
+        kind = data.meta["source"]["type"] if compressed else data.meta["type"]
         order = data.spec.order
         light, env_name = parse_environment(args.env, order)
-    except (TransferFileError, ValueError) as exc:
+    except (TransferFileError, CompressedFileError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     if args.rotate:
         light = rotate_lighting(light, rotation_about_y(args.rotate))
@@ -105,19 +120,19 @@ def run(args) -> int:
     finally:
         rt.close()
     meta = {"prt": str(args.prt), "env": env_name, "rotate_deg": args.rotate,
-            "type": data.meta["type"], "order": order, "device": rt.name,
+            "type": kind, "order": order, "device": rt.name, "compressed": str(compressed),
             "seconds": f"{seconds:.3f}"}
     write_exr(out, layers, meta)
     png = out.with_suffix(".png")
     write_png(png, layers["beauty"], exposure=args.exposure)
     summary = {"exr": str(out), "png": str(png), "resolution": [camera.width, camera.height],
-               "type": data.meta["type"], "order": order, "env": env_name,
+               "type": kind, "order": order, "env": env_name, "compressed": compressed,
                "seconds": seconds, "device": rt.name,
                "coverage": float(layers["alpha"][..., 0].mean())}
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{Path(args.prt).name}: {data.meta['type']} order {order} under {env_name}, "
+        print(f"{Path(args.prt).name}: {kind} order {order} under {env_name}, "
               f"{camera.width}x{camera.height} in {seconds:.2f} s on {rt.name}")
         print(f"  wrote {out} (layers: {', '.join(layers)}) and {png}")
     return 0

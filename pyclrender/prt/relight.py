@@ -56,6 +56,19 @@ def glossy_exit_radiance(transfer: np.ndarray, positions: np.ndarray, normals: n
     """(V, 3) exit radiance toward ``eye`` of glossy transfer matrices (V, L**2, L**2)."""
     nv, nc = transfer.shape[0], transfer.shape[1]
     light = _lighting_for(lighting, nc)
+
+    def incident(sl):
+        return np.einsum("vij,jc->vic", np.asarray(transfer[sl], np.float64), light)
+    return glossy_exit_from_incident(incident, nv, nc, positions, normals, eye, material,
+                                     albedo, specular, degree, chunk)
+
+
+def glossy_exit_from_incident(incident, nv: int, nc: int, positions: np.ndarray,
+                              normals: np.ndarray, eye, material: str, albedo: float,
+                              specular: float, degree: int = None,
+                              chunk: int = 512) -> np.ndarray:
+    """(V, 3) exit radiance toward ``eye`` given the transferred incident radiance's SH:
+    ``incident(slice)`` returns (vertices in the slice, L**2, 3), i.e. M l per vertex."""
     order = int(round(math.sqrt(nc)))
     mat = parse_material(material)
     if degree is None:
@@ -66,7 +79,7 @@ def glossy_exit_radiance(transfer: np.ndarray, positions: np.ndarray, normals: n
     eye = np.asarray(eye, dtype=np.float64)
     for s in range(0, nv, chunk):
         sl = slice(s, min(nv, s + chunk))
-        c = np.einsum("vij,jc->vic", np.asarray(transfer[sl], np.float64), light)
+        c = incident(sl)
         basis = frame_numpy(np.asarray(normals[sl], np.float64))
         wo = eye - np.asarray(positions[sl], np.float64)
         wo /= np.maximum(np.linalg.norm(wo, axis=1, keepdims=True), 1e-30)
@@ -86,8 +99,47 @@ def glossy_exit_radiance(transfer: np.ndarray, positions: np.ndarray, normals: n
     return out
 
 
+def project_lighting_per_cluster(means: np.ndarray, components: np.ndarray,
+                                 lighting: np.ndarray, transfer_shape: tuple) -> tuple:
+    """LPCA clusters with the lighting applied: what every vertex of a cluster combines.
+
+    Transfer is linear in the lighting, so mu_l + U_l^T c applied to l is (mu_l l) + c . (U_l l).
+    Vectors (D = L**2): returns (k, 3) and (k, n, 3) exit radiances. Matrices (D = L**4, rows
+    flattened): returns (k, L**2, 3) and (k, n, L**2, 3) transferred-radiance bases.
+    """
+    nc = transfer_shape[0]
+    light = _lighting_for(lighting, nc)
+    k, n, _ = components.shape
+    mu = np.asarray(means, np.float64).reshape((k,) + tuple(transfer_shape))
+    u = np.asarray(components, np.float64).reshape((k, n) + tuple(transfer_shape))
+    return mu @ light, u @ light
+
+
+def compressed_exit_radiance(cdata, lighting: np.ndarray, eye=None) -> np.ndarray:
+    """(V, 3) exit radiance of a loaded :class:`~.compressed.CompressedData`, relit from the
+    compressed form: lighting projected per cluster, then a weighted sum per vertex."""
+    shape = cdata.transfer_shape
+    p_mean, p_comp = project_lighting_per_cluster(cdata.means, cdata.components, lighting, shape)
+    lab = cdata.labels
+    coefs = np.asarray(cdata.coefficients, np.float64)
+
+    def combine(sl):
+        return p_mean[lab[sl]] + np.einsum("vl,vl...->v...", coefs[sl], p_comp[lab[sl]])
+    if cdata.meta["source"]["type"] == "diffuse":
+        return combine(slice(None))
+    if eye is None:
+        raise ValueError("glossy exit radiance needs the eye position")
+    spec = cdata.spec
+    return glossy_exit_from_incident(combine, len(lab), shape[0], cdata.mesh.vertices,
+                                     cdata.mesh.normals, eye, spec.material, spec.albedo,
+                                     spec.specular)
+
+
 def exit_radiance(data, lighting: np.ndarray, eye=None) -> np.ndarray:
-    """(V, 3) exit radiance of a loaded :class:`~.storage.PRTData` (glossy needs ``eye``)."""
+    """(V, 3) exit radiance of a loaded :class:`~.storage.PRTData` (glossy needs ``eye``), or of
+    a :class:`~.compressed.CompressedData` (relit from the compressed form)."""
+    if hasattr(data, "coefficients"):
+        return compressed_exit_radiance(data, lighting, eye)
     meta = data.meta
     if meta["type"] == "diffuse":
         return diffuse_exit_radiance(data.transfer, lighting)
