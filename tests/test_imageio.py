@@ -118,3 +118,14 @@ def test_png_is_written(tmp_path):
     write_png(tmp_path / "p.png", np.full((3, 4, 3), 0.5))
     im = np.asarray(Image.open(tmp_path / "p.png"))
     assert im.shape == (3, 4, 3) and (im == 188).all()
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+    import stat
+    umask = os.umask(0o022)
+    try:
+        write_png(tmp_path / "p.png", np.zeros((2, 2, 3)))
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "p.png").stat().st_mode) == 0o644
