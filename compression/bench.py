@@ -9,9 +9,6 @@ times.
 """
 from __future__ import annotations
 
-import csv
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Iterable, Optional
@@ -113,19 +110,11 @@ def seeding_rows(X, name: str, n_clusters: int, n_components: int,
 
 def write_csv(rows: list, path, columns: Iterable[str]) -> Path:
     """Write rows atomically (temporary file in the same folder, then rename)."""
+    from ..benchmarks.csvout import write_csv as write_table
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(columns))
-            writer.writeheader()
-            writer.writerows(rows)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_table(path, rows, columns)
     return path
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path

@@ -10,9 +10,15 @@ from ..imageio.atomic import atomic_path
 
 
 def write_csv(path, rows: Sequence[dict], columns: Sequence[str]) -> None:
+    """Rows (dicts) as CSV with exactly ``columns``; floats to 6 significant digits. A row with a
+    key outside ``columns`` is a bug in the caller and raises ValueError (nothing is written)."""
+    for r in rows:
+        extra = set(r) - set(columns)
+        if extra:
+            raise ValueError(f"write_csv {path}: row has keys not among the columns: {sorted(extra)}")
     with atomic_path(path) as tmp:
         with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
+            w = csv.DictWriter(f, fieldnames=list(columns))
             w.writeheader()
             for r in rows:
                 w.writerow({k: _fmt(r.get(k, "")) for k in columns})

@@ -15,7 +15,7 @@ def device_layout(rt: Runtime, header: str, c_type: str, fields: list) -> tuple:
     """(sizeof(c_type), {field: offset}) as the device compiles ``header``."""
     lines = [f'#include "{header}"',
              f"__kernel void struct_layout(__global {c_type} *p, __global uint *out) {{",
-             f"    if (get_global_id(0) != 0) return;",
+             "    if (get_global_id(0) != 0) return;",
              f"    out[0] = (uint)sizeof({c_type});"]
     for i, f in enumerate(fields):
         lines.append(f"    out[{i + 1}] = (uint)((__global char *)&p->{f} - (__global char *)p);")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import tomllib
 from pathlib import Path
 from typing import Optional
@@ -285,14 +284,10 @@ def scene_to_toml(scene: Scene, base: Optional[Path] = None) -> str:
 
 def save_scene(scene: Scene, path) -> Path:
     """Write ``scene`` as a TOML scene file, atomically (temporary file, then rename)."""
+    from ..imageio.atomic import atomic_path
+
     path = Path(path)
     text = scene_to_toml(scene, path.resolve().parent)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.resolve().parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return path
