@@ -11,7 +11,7 @@ from pyclrender.scene import materials as M
 from pyclrender.scene.builder import SceneBuilder
 from pyclrender.scene.camera import Camera
 from pyclrender.scene.emitters import environment_light, point_light, spot_light
-from pyclrender.scene.shapes import cube, rectangle, sphere
+from pyclrender.scene.shapes import rectangle, sphere
 from pyclrender.scene import load_scene
 
 
