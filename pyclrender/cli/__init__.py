@@ -11,9 +11,9 @@ from typing import Optional, Sequence
 
 from ..device import DeviceChoiceError, KernelBuildError, NoOpenCLError
 from ..scene.errors import SceneError
-from . import bench, devices, precompute, relight, render, selfcheck
+from . import bench, compress, devices, precompute, relight, render, selfcheck
 
-COMMANDS = (devices, selfcheck, render, precompute, relight, bench)
+COMMANDS = (devices, selfcheck, render, precompute, compress, relight, bench)
 
 
 class UsageError(ValueError):
