@@ -7,7 +7,6 @@ bytes an uninterrupted run would.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -100,20 +99,11 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Run this command alone (the CLI registers it as ``pyclrender compress``)."""
-    from . import UsageError, add_device_option
+    """Run this command alone, as ``python -m pyclrender.cli.compress`` (the tests' subprocesses do),
+    with the CLI's own error handling and exit codes."""
+    from . import main as cli_main
 
-    parser = argparse.ArgumentParser(prog="pyclrender")
-    register(parser.add_subparsers(dest="command"), add_device_option)
-    args = parser.parse_args(["compress"] + list(sys.argv[1:] if argv is None else argv))
-    try:
-        return run(args)
-    except (UsageError, FileNotFoundError) as exc:
-        print(f"pyclrender: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("pyclrender: interrupted", file=sys.stderr)
-        return 130
+    return cli_main(["compress"] + list(sys.argv[1:] if argv is None else argv))
 
 
 if __name__ == "__main__":

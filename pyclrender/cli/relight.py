@@ -5,7 +5,6 @@ projected once per cluster, then every vertex sums its cluster's projections by 
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -139,17 +138,11 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Run this command alone (the CLI registers it as ``pyclrender relight``)."""
-    from . import UsageError, add_device_option
+    """Run this command alone, as ``python -m pyclrender.cli.relight`` (the tests' subprocesses do),
+    with the CLI's own error handling and exit codes."""
+    from . import main as cli_main
 
-    parser = argparse.ArgumentParser(prog="pyclrender")
-    register(parser.add_subparsers(dest="command"), add_device_option)
-    args = parser.parse_args(["relight"] + list(sys.argv[1:] if argv is None else argv))
-    try:
-        return run(args)
-    except (UsageError, FileNotFoundError) as exc:
-        print(f"pyclrender: error: {exc}", file=sys.stderr)
-        return 2
+    return cli_main(["relight"] + list(sys.argv[1:] if argv is None else argv))
 
 
 if __name__ == "__main__":
