@@ -39,7 +39,8 @@ from ..compression.seeding import INITS
 from ..device import Runtime
 from .mesh import PRTMesh, prt_mesh
 from .spec import TransferSpec
-from .storage import MESH_ARRAYS, PRTData, _replace_folder, _write_json, partial_path
+from .storage import (MESH_ARRAYS, PRTData, _replace_folder, _write_json, partial_path,
+                      read_folder_meta)
 
 FORMAT = "pyclrender-cpca"
 VERSION = 1
@@ -238,18 +239,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
 def load_compressed(path) -> CompressedData:
     """Open a ``NAME.cpca`` folder, checking format, shapes, label range and the mesh hash."""
     path = Path(path)
+    meta = read_folder_meta(path, CompressedFileError, ".cpca", FORMAT, VERSION)
     meta_path = path / "meta.json"
-    if not meta_path.is_file():
-        hint = " (an unfinished run: start it again to resume)" if \
-            partial_path(path).is_dir() else ""
-        raise CompressedFileError(f"{path}: no meta.json, not a finished .cpca folder{hint}")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except ValueError as exc:
-        raise CompressedFileError(f"{meta_path}: not JSON ({exc})") from None
-    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-        raise CompressedFileError(f"{meta_path}: format {meta.get('format')!r} version "
-                                  f"{meta.get('version')!r}, expected {FORMAT!r} {VERSION}")
     a = {}
     for name in ("labels", "means", "components", "coefficients") + MESH_ARRAYS:
         f = path / f"{name}.npy"

@@ -73,6 +73,24 @@ def partial_path(out: Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
+def read_folder_meta(path: Path, error: type, kind: str, fmt: str, version) -> dict:
+    """meta.json of a finished output folder (.prt, .cpca), checked for its format and version;
+    ``error`` (a ValueError subclass) names the file and what is wrong."""
+    meta_path = path / "meta.json"
+    if not meta_path.is_file():
+        hint = " (an unfinished run: start it again to resume)" if \
+            partial_path(path).is_dir() else ""
+        raise error(f"{path}: no meta.json, not a finished {kind} folder{hint}")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except ValueError as exc:
+        raise error(f"{meta_path}: not JSON ({exc})") from None
+    if meta.get("format") != fmt or meta.get("version") != version:
+        raise error(f"{meta_path}: format {meta.get('format')!r} version "
+                    f"{meta.get('version')!r}, expected {fmt!r} {version}")
+    return meta
+
+
 def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
                          batch_vertices: Optional[int] = None,
                          progress: Optional[Callable[[int, int], None]] = None,
@@ -170,18 +188,8 @@ def load_transfer(path, mesh: Optional[PRTMesh] = None, mmap: bool = True) -> PR
         Memory-map the transfer array (read-only) instead of reading it.
     """
     path = Path(path)
+    meta = read_folder_meta(path, TransferFileError, ".prt", FORMAT, VERSION)
     meta_path = path / "meta.json"
-    if not meta_path.is_file():
-        hint = " (an unfinished run: start it again to resume)" if \
-            partial_path(path).is_dir() else ""
-        raise TransferFileError(f"{path}: no meta.json, not a finished .prt folder{hint}")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except ValueError as exc:
-        raise TransferFileError(f"{meta_path}: not JSON ({exc})") from None
-    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-        raise TransferFileError(f"{meta_path}: format {meta.get('format')!r} version "
-                                f"{meta.get('version')!r}, expected {FORMAT!r} {VERSION}")
     try:
         spec = TransferSpec.from_meta(meta["spec"])
         nv = int(meta["n_vertices"])
