@@ -69,34 +69,46 @@ def glossy_exit_from_incident(incident, nv: int, nc: int, positions: np.ndarray,
                               chunk: int = 512) -> np.ndarray:
     """(V, 3) exit radiance toward ``eye`` given the transferred incident radiance's SH:
     ``incident(slice)`` returns (vertices in the slice, L**2, 3), i.e. M l per vertex."""
-    order = int(round(math.sqrt(nc)))
-    mat = parse_material(material)
+    out = np.empty((nv, 3))
+    for s in range(0, nv, chunk):
+        sl = slice(s, min(nv, s + chunk))
+        bvec = brdf_coefficients(positions[sl], normals[sl], eye, nc, material, albedo, specular,
+                                 degree)
+        out[sl] = np.einsum("vi,vic->vc", bvec, incident(sl))
+    return out
+
+
+def brdf_quadrature(material: str, order: int, degree: int = None) -> tuple:
+    """The sphere rule of b(wo): (dirs (Q, 3), weights (Q,), Y(dirs) (Q, L**2), n_z, n_phi)."""
     if degree is None:
         degree = lobe_quadrature_degree(material, order)
     dirs, wts = sphere_quadrature(degree)
-    yq = sh_eval_numpy(dirs, order - 1)
-    out = np.empty((nv, 3))
+    return dirs, wts, sh_eval_numpy(dirs, order - 1), degree // 2 + 1, degree + 1
+
+
+def brdf_coefficients(positions: np.ndarray, normals: np.ndarray, eye, nc: int, material: str,
+                      albedo: float, specular: float, degree: int = None) -> np.ndarray:
+    """(V, L**2) view-dependent BRDF coefficients b_i(wo) = integral f(wi, wo) cos+ Y_i dwi,
+    wo from each vertex toward ``eye`` (0 for a vertex seen from behind)."""
+    order = int(round(math.sqrt(nc)))
+    mat = parse_material(material)
+    dirs, wts, yq, _, _ = brdf_quadrature(material, order, degree)
     eye = np.asarray(eye, dtype=np.float64)
-    for s in range(0, nv, chunk):
-        sl = slice(s, min(nv, s + chunk))
-        c = incident(sl)
-        basis = frame_numpy(np.asarray(normals[sl], np.float64))
-        wo = eye - np.asarray(positions[sl], np.float64)
-        wo /= np.maximum(np.linalg.norm(wo, axis=1, keepdims=True), 1e-30)
-        wo_l = np.einsum("vij,vj->vi", basis, wo)
-        wi_l = np.einsum("vij,qj->vqi", basis, dirs)
-        b, q = wi_l.shape[:2]
-        wi_f = wi_l.reshape(-1, 3)
-        wo_f = np.repeat(wo_l, q, axis=0)
-        if mat["kind"] == "phong":
-            lobe = phong_numpy(1.0, mat["param"], wi_f, wo_f)[:, 0]
-        else:
-            lobe = ward_numpy(1.0, mat["param"], wi_f, wo_f)[:, 0]
-        f = (albedo / math.pi + specular * lobe.reshape(b, q))
-        f = np.where((wi_l[..., 2] > 0) & (wo_l[:, None, 2] > 0), f * wi_l[..., 2], 0.0)
-        bvec = (f * wts) @ yq
-        out[sl] = np.einsum("vi,vic->vc", bvec, c)
-    return out
+    basis = frame_numpy(np.asarray(normals, np.float64))
+    wo = eye - np.asarray(positions, np.float64)
+    wo /= np.maximum(np.linalg.norm(wo, axis=1, keepdims=True), 1e-30)
+    wo_l = np.einsum("vij,vj->vi", basis, wo)
+    wi_l = np.einsum("vij,qj->vqi", basis, dirs)
+    b, q = wi_l.shape[:2]
+    wi_f = wi_l.reshape(-1, 3)
+    wo_f = np.repeat(wo_l, q, axis=0)
+    if mat["kind"] == "phong":
+        lobe = phong_numpy(1.0, mat["param"], wi_f, wo_f)[:, 0]
+    else:
+        lobe = ward_numpy(1.0, mat["param"], wi_f, wo_f)[:, 0]
+    f = (albedo / math.pi + specular * lobe.reshape(b, q))
+    f = np.where((wi_l[..., 2] > 0) & (wo_l[:, None, 2] > 0), f * wi_l[..., 2], 0.0)
+    return (f * wts) @ yq
 
 
 def project_lighting_per_cluster(means: np.ndarray, components: np.ndarray,

@@ -1,0 +1,205 @@
+/* Interactive relighting from precomputed transfer (pyclrender/relight/): what changes per frame
+ * (the lighting) meets what is kept on the device per camera (the deep framebuffer: per-pixel
+ * triangle id and barycentrics from trace_closest in traverse.cl; per-vertex view-dependent BRDF
+ * coefficients b(wo)) and per transfer (vectors, matrices, or LPCA clusters).
+ *
+ * Compile-time: RELIGHT_LMAX = L - 1 for a transfer of order L, RELIGHT_NC = L**2 (<= 64).
+ * Lighting: RELIGHT_NC x 3 floats (coefficient i, channel c at 3 i + c), already rotated.
+ * Vertex values: 3 floats a vertex. The numpy references are in pyclrender/relight/reference.py.
+ *
+ * Kernels (one work item a vertex, cluster row, or pixel; all guarded by gid >= n):
+ *   relight_mark_visible   mask[v] = 1 for the vertices of every triangle a pixel sees
+ *   relight_brdf_coeffs    b_i(wo) = sum_q (kd/pi + ks lobe(wi_q, wo)) cos+ w_q Y_i(wi_q) per
+ *                          visible vertex (0 elsewhere), wo toward the eye; the rule is
+ *                          Gauss-Legendre rows x uniform phi, summed a row at a time, then rows
+ *   relight_diffuse        out[v] = T[v] . l
+ *   relight_glossy         out[v] = b[v] . (M[v] l), visible vertices (0 elsewhere)
+ *   relight_cpca_project   P[c, j, r] = B_cj[r, :] . l, B_c0 the mean, B_cj component j - 1
+ *   relight_cpca_diffuse   out[v] = P[c, 0] + sum_j w_vj P[c, j + 1]          (c = label[v])
+ *   relight_cpca_glossy    out[v] = b[v] . (P[c, 0] + sum_j w_vj P[c, j + 1]), visible only
+ *   relight_image          per pixel: vertex values interpolated with the hit's barycentrics,
+ *                          or the SH environment where the ray escapes; linear RGBA float
+ *                          (a = coverage) and 8-bit sRGB RGBA after 2**exposure
+ */
+#include "brdf.h"
+#include "frame.h"
+#include "sh.h"
+
+#ifndef RELIGHT_LMAX
+#define RELIGHT_LMAX 4
+#endif
+#define RELIGHT_NC ((RELIGHT_LMAX + 1) * (RELIGHT_LMAX + 1))
+
+#define RELIGHT_LOBE_PHONG 1
+#define RELIGHT_LOBE_WARD 2
+
+/* Vertex visibility from the deep framebuffer. Many pixels mark one vertex: atomic_or keeps the
+ * writes race-free (the value is the same whoever writes it). mask must be zeroed first. */
+__kernel void relight_mark_visible(const uint n_pix, __global const int *hit_tri,
+                                   __global const int *faces, __global volatile int *mask)
+{
+    const uint gid = get_global_id(0);
+    if (gid >= n_pix) return;
+    const int tri = hit_tri[gid];
+    if (tri < 0) return;
+    atomic_or(&mask[faces[3 * tri]], 1);
+    atomic_or(&mask[faces[3 * tri + 1]], 1);
+    atomic_or(&mask[faces[3 * tri + 2]], 1);
+}
+
+__kernel void relight_brdf_coeffs(const uint n, __global const float *positions,
+                                  __global const float *normals, __global const int *mask,
+                                  const float eye_x, const float eye_y, const float eye_z,
+                                  __global const float *q_dirs, __global const float *q_weights,
+                                  __global const float *q_y, const uint n_z, const uint n_phi,
+                                  const int lobe, const float param, const float albedo,
+                                  const float specular, __global float *out)
+{
+    const uint v = get_global_id(0);
+    if (v >= n) return;
+    float acc[RELIGHT_NC], row[RELIGHT_NC];
+    for (int i = 0; i < RELIGHT_NC; ++i) acc[i] = 0.0f;
+    const frame_t fr = frame_from_normal(vload3(v, normals));
+    float3 wo = (float3)(eye_x, eye_y, eye_z) - vload3(v, positions);
+    wo = wo / fmax(length(wo), 1e-30f);
+    const float3 wo_l = frame_to_local(fr, wo);
+    if (mask[v] && wo_l.z > 0.0f) {
+        const float kd = albedo * BRDF_INV_PI;
+        for (uint kz = 0; kz < n_z; ++kz) {
+            for (int i = 0; i < RELIGHT_NC; ++i) row[i] = 0.0f;
+            for (uint kp = 0; kp < n_phi; ++kp) {
+                const uint q = kz * n_phi + kp;
+                const float3 wi_l = frame_to_local(fr, vload3(q, q_dirs));
+                if (!(wi_l.z > 0.0f)) continue;
+                const float lobe_v = lobe == RELIGHT_LOBE_PHONG
+                    ? brdf_phong((float3)(1.0f), param, wi_l, wo_l).x
+                    : brdf_ward((float3)(1.0f), param, wi_l, wo_l).x;
+                const float f = (kd + specular * lobe_v) * wi_l.z * q_weights[q];
+                __global const float *y = q_y + (size_t)q * RELIGHT_NC;
+                for (int i = 0; i < RELIGHT_NC; ++i) row[i] += f * y[i];
+            }
+            for (int i = 0; i < RELIGHT_NC; ++i) acc[i] += row[i];
+        }
+    }
+    for (int i = 0; i < RELIGHT_NC; ++i) out[(size_t)v * RELIGHT_NC + i] = acc[i];
+}
+
+__kernel void relight_diffuse(const uint n, __global const float *transfer,
+                              __global const float *light, __global float *out)
+{
+    const uint v = get_global_id(0);
+    if (v >= n) return;
+    __global const float *t = transfer + (size_t)v * RELIGHT_NC;
+    float3 s = (float3)(0.0f);
+    for (int i = 0; i < RELIGHT_NC; ++i) s += t[i] * vload3(i, light);
+    vstore3(s, v, out);
+}
+
+__kernel void relight_glossy(const uint n, __global const float *transfer,
+                             __global const float *bcoef, __global const int *mask,
+                             __global const float *light, __global float *out)
+{
+    const uint v = get_global_id(0);
+    if (v >= n) return;
+    float3 s = (float3)(0.0f);
+    if (mask[v]) {
+        __global const float *m = transfer + (size_t)v * RELIGHT_NC * RELIGHT_NC;
+        __global const float *b = bcoef + (size_t)v * RELIGHT_NC;
+        for (int i = 0; i < RELIGHT_NC; ++i) {
+            float3 c = (float3)(0.0f);
+            for (int j = 0; j < RELIGHT_NC; ++j) c += m[i * RELIGHT_NC + j] * vload3(j, light);
+            s += b[i] * c;
+        }
+    }
+    vstore3(s, v, out);
+}
+
+/* n = k * (n_comp + 1) * rows items; rows = 1 (vectors) or RELIGHT_NC (matrices, D = rows * NC).
+ * out: (k, n_comp + 1, rows, 3). */
+__kernel void relight_cpca_project(const uint n, const uint n_comp, const uint rows,
+                                   __global const float *means, __global const float *comps,
+                                   __global const float *light, __global float *out)
+{
+    const uint gid = get_global_id(0);
+    if (gid >= n) return;
+    const uint r = gid % rows, cj = gid / rows, j = cj % (n_comp + 1), c = cj / (n_comp + 1);
+    const size_t d = (size_t)rows * RELIGHT_NC;
+    __global const float *basis = j == 0 ? means + c * d : comps + ((size_t)c * n_comp + j - 1) * d;
+    basis += (size_t)r * RELIGHT_NC;
+    float3 s = (float3)(0.0f);
+    for (int i = 0; i < RELIGHT_NC; ++i) s += basis[i] * vload3(i, light);
+    vstore3(s, gid, out);
+}
+
+__kernel void relight_cpca_diffuse(const uint n, const uint n_comp, __global const int *labels,
+                                   __global const float *coefs, __global const float *proj,
+                                   __global float *out)
+{
+    const uint v = get_global_id(0);
+    if (v >= n) return;
+    const size_t base = (size_t)labels[v] * (n_comp + 1);
+    float3 s = vload3(base, proj);
+    for (uint j = 0; j < n_comp; ++j) s += coefs[(size_t)v * n_comp + j] * vload3(base + 1 + j, proj);
+    vstore3(s, v, out);
+}
+
+__kernel void relight_cpca_glossy(const uint n, const uint n_comp, __global const int *labels,
+                                  __global const float *coefs, __global const float *proj,
+                                  __global const float *bcoef, __global const int *mask,
+                                  __global float *out)
+{
+    const uint v = get_global_id(0);
+    if (v >= n) return;
+    float3 s = (float3)(0.0f);
+    if (mask[v]) {
+        /* b . P_j first (RELIGHT_NC MACs a basis), then the weighted sum of n_comp + 1 numbers */
+        const size_t base = (size_t)labels[v] * (n_comp + 1) * RELIGHT_NC;
+        __global const float *b = bcoef + (size_t)v * RELIGHT_NC;
+        for (uint j = 0; j <= n_comp; ++j) {
+            float3 c = (float3)(0.0f);
+            for (int i = 0; i < RELIGHT_NC; ++i) c += b[i] * vload3(base + j * RELIGHT_NC + i, proj);
+            s += (j == 0 ? 1.0f : coefs[(size_t)v * n_comp + j - 1]) * c;
+        }
+    }
+    vstore3(s, v, out);
+}
+
+inline float relight_srgb(float x)
+{
+    x = clamp(x, 0.0f, 1.0f);
+    return x <= 0.0031308f ? 12.92f * x : 1.055f * pow(x, 1.0f / 2.4f) - 0.055f;
+}
+
+/* background: 1 to show the SH environment where rays escape (its band-limited radiance), 0 for
+ * black. scale = 2**exposure for the 8-bit image only; the linear one is unscaled. NaN, infinite
+ * and negative values show as black in the 8-bit image, as tonemap_srgb does. */
+__kernel void relight_image(const uint n_pix, __global const int *hit_tri,
+                            __global const float *hit_uv, __global const float *dirs,
+                            __global const int *faces, __global const float *vrad,
+                            __global const float *light, const int background, const float scale,
+                            __global float *out_linear, __global uchar *out_rgba)
+{
+    const uint p = get_global_id(0);
+    if (p >= n_pix) return;
+    const int tri = hit_tri[p];
+    float3 c = (float3)(0.0f);
+    float a = 0.0f;
+    if (tri >= 0) {
+        const float2 uv = vload2(p, hit_uv);
+        c = (1.0f - uv.x - uv.y) * vload3(faces[3 * tri], vrad) +
+            uv.x * vload3(faces[3 * tri + 1], vrad) + uv.y * vload3(faces[3 * tri + 2], vrad);
+        a = 1.0f;
+    } else if (background) {
+        float y[RELIGHT_NC];
+        const float3 d = vload3(p, dirs);
+        sh_eval(d.x, d.y, d.z, RELIGHT_LMAX, y);
+        for (int i = 0; i < RELIGHT_NC; ++i) c += y[i] * vload3(i, light);
+    }
+    vstore4((float4)(c, a), p, out_linear);
+    float3 x = select(c, (float3)(0.0f), isnan(c) || isinf(c) || c < 0.0f);
+    x *= scale;
+    const uchar4 px = (uchar4)((uchar)rint(255.0f * relight_srgb(x.x)),
+                               (uchar)rint(255.0f * relight_srgb(x.y)),
+                               (uchar)rint(255.0f * relight_srgb(x.z)), (uchar)255);
+    vstore4(px, p, out_rgba);
+}

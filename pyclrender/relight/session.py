@@ -1,0 +1,291 @@
+"""A relighting session: what does not change while the light moves stays on the device.
+
+Opened once for a transfer (``NAME.prt`` or ``NAME.cpca``) and a camera, it keeps in OpenCL
+buffers the mesh, the BVH, the transfer (or the LPCA means, components, labels and coefficients),
+the deep framebuffer (per-pixel triangle id and barycentrics from one pass of ``trace_closest``),
+the mask of vertices some pixel sees and, for glossy transfer, the per-vertex view-dependent BRDF
+coefficients b(wo). A frame then uploads one rotated lighting vector (L**2 x 3 floats), runs two
+or three kernels of ``kernels/relight.cl`` and reads back the image. A camera move
+(:meth:`RelightSession.set_camera`) re-traces the primary rays and recomputes b(wo) on the device.
+
+Images equal :func:`pyclrender.prt.relight.render_relit` (today's host relighting) to float
+precision: the same rays, the same traversal kernel, the same quadrature for b(wo).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Union
+
+import numpy as np
+import pyopencl as cl
+
+from ..accel.bvh import triangle_soup
+from ..accel.device_bvh import DeviceBVH
+from ..core.launch import global_size, local_size_for
+from ..device import Runtime
+from ..prt.compressed import CompressedData, load_compressed
+from ..prt.lighting import rotate_lighting, rotation_about_y
+from ..prt.relight import brdf_quadrature, camera_rays
+from ..prt.spec import parse_material
+from ..prt.storage import PRTData, load_transfer
+
+LOBES = {"phong": 1, "ward": 2}   # RELIGHT_LOBE_* in relight.cl
+LOCAL_SIZE = 64                   # as the traversal kernels: PoCL's own choice is slower
+
+
+@dataclass
+class Frame:
+    """One relit image: 8-bit sRGB RGBA (H, W, 4), the linear RGBA float (H, W, 4; a = coverage)
+    when asked for, and milliseconds spent per stage."""
+
+    rgba: Optional[np.ndarray]
+    linear: Optional[np.ndarray]
+    timings: dict = field(default_factory=dict)
+
+    def layers(self) -> dict:
+        """The layers ``pyclrender relight`` writes: beauty, surface, alpha (H, W, 3) float32."""
+        lin = self.linear
+        alpha = np.repeat(lin[..., 3:4], 3, axis=-1)
+        return {"beauty": lin[..., :3].copy(), "surface": lin[..., :3] * alpha, "alpha": alpha}
+
+
+class RelightSession:
+    """Relight a loaded transfer seen by a camera, frame after frame, on one device.
+
+    Parameters
+    ----------
+    rt : Runtime
+    data : PRTData or CompressedData
+        From :func:`~pyclrender.prt.storage.load_transfer` or
+        :func:`~pyclrender.prt.compressed.load_compressed`.
+    camera : Camera
+    background : bool, default=True
+        Show the (band-limited) environment where rays escape; black otherwise.
+    """
+
+    def __init__(self, rt: Runtime, data: Union[PRTData, CompressedData], camera,
+                 background: bool = True):
+        self.rt, self.data, self.background = rt, data, bool(background)
+        self.compressed = isinstance(data, CompressedData)
+        self.form = "cpca" if self.compressed else "prt"
+        if self.compressed:
+            self.kind = data.meta["source"]["type"]
+            nc = data.transfer_shape[0]
+        else:
+            self.kind = data.meta["type"]
+            nc = data.transfer.shape[1]
+        self.order = int(round(math.sqrt(nc)))
+        if self.order * self.order != nc or not 1 <= self.order <= 8:
+            raise ValueError(f"transfer of {nc} coefficients a row is not an SH order 1..8")
+        self.n_coeffs = nc
+        self.defines = (f"RELIGHT_LMAX={self.order - 1}",)
+        mesh = data.mesh
+        self.mesh = mesh
+        self.n_vertices = mesh.n_vertices
+        ctx = rt.ctx
+        ro = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+
+        def upload(a, dtype=np.float32):
+            return cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(a, dtype).reshape(-1))
+        t0 = time.perf_counter()
+        self.d_faces = upload(mesh.triangles, np.int32)
+        self.faces = np.ascontiguousarray(mesh.triangles, np.int32)
+        self.bvh = DeviceBVH.from_triangles(rt, triangle_soup(mesh.vertices, mesh.triangles))
+        if self.compressed:
+            k, n, d = data.components.shape
+            self.n_clusters, self.n_components = k, n
+            self.rows = d // nc
+            self.d_labels = upload(data.labels, np.int32)
+            self.d_coefs = upload(data.coefficients)
+            self.d_means = upload(data.means)
+            self.d_comps = upload(data.components)
+            self.d_proj = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 4 * 3 * k * (n + 1) * self.rows)
+        else:
+            self.n_clusters = self.n_components = 0
+            self.d_transfer = upload(data.transfer)
+        self.d_light = cl.Buffer(ctx, cl.mem_flags.READ_ONLY, 4 * 3 * nc)
+        self.d_tmin = upload(np.zeros(1))                 # one ray interval for every ray
+        self.d_tmax = upload(np.full(1, np.inf))
+        self.d_vrad = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 4 * 3 * max(1, self.n_vertices))
+        self.d_mask = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 4 * max(1, self.n_vertices))
+        if self.kind == "glossy":
+            spec = data.spec
+            self.material, self.albedo, self.specular = spec.material, spec.albedo, spec.specular
+            dirs, wts, yq, self.q_nz, self.q_nphi = brdf_quadrature(spec.material, self.order)
+            self.n_quadrature = len(wts)
+            self.d_qdirs, self.d_qw, self.d_qy = upload(dirs), upload(wts), upload(yq)
+            self.d_positions = upload(mesh.vertices)
+            self.d_normals = upload(mesh.normals)
+            self.d_bcoef = cl.Buffer(ctx, cl.mem_flags.READ_WRITE,
+                                     4 * nc * max(1, self.n_vertices))
+        self.open_seconds = time.perf_counter() - t0
+        self.camera = None
+        self._pixels = 0
+        self.set_camera(camera)
+
+    # -- launching -------------------------------------------------------------------------
+    def _kernel(self, name: str):
+        return self.rt.kernel("relight.cl", name, self.defines)
+
+    def _launch(self, knl, n: int, *args) -> None:
+        if n == 0:
+            return
+        limit = knl.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, self.rt.device)
+        ls = local_size_for(self.rt, knl, min(LOCAL_SIZE, int(limit)))
+        knl(self.rt.queue, (global_size(n, ls),), ls, np.uint32(n), *args)
+
+    # -- camera ----------------------------------------------------------------------------
+    def set_camera(self, camera) -> float:
+        """Re-trace the primary rays, mark the visible vertices and (glossy) recompute b(wo) for
+        them, all on the device. Returns the seconds it took (to the end of the kernels)."""
+        t0 = time.perf_counter()
+        q, ctx = self.rt.queue, self.rt.ctx
+        orig, dirs = camera_rays(camera)
+        n = len(dirs)
+        if n != self._pixels:
+            rw = cl.mem_flags.READ_WRITE
+            self.d_orig = cl.Buffer(ctx, rw, 12 * n)
+            self.d_dirs = cl.Buffer(ctx, rw, 12 * n)
+            self.d_hit_t = cl.Buffer(ctx, rw, 4 * n)
+            self.d_hit_tri = cl.Buffer(ctx, rw, 4 * n)
+            self.d_hit_uv = cl.Buffer(ctx, rw, 8 * n)
+            self.d_linear = cl.Buffer(ctx, rw, 16 * n)
+            self.d_rgba = cl.Buffer(ctx, rw, 4 * n)
+            self._pixels = n
+        cl.enqueue_copy(q, self.d_orig, orig)
+        cl.enqueue_copy(q, self.d_dirs, dirs)
+        nv = self.n_vertices
+        cl.enqueue_fill_buffer(q, self.d_mask, np.int32(0), 0, 4 * max(1, nv))
+        if self.bvh.nodes is None:   # no triangles: every ray escapes
+            cl.enqueue_fill_buffer(q, self.d_hit_tri, np.int32(-1), 0, 4 * n)
+            cl.enqueue_fill_buffer(q, self.d_hit_uv, np.float32(0), 0, 8 * n)
+        else:
+            self._launch(self.rt.kernel("traverse.cl", "trace_closest"), n, self.bvh.nodes,
+                         self.bvh.verts, self.bvh.tri_ids, self.d_orig, self.d_dirs, self.d_tmin,
+                         self.d_tmax, np.uint32(0), self.d_hit_t, self.d_hit_tri, self.d_hit_uv)
+            self._launch(self._kernel("relight_mark_visible"), n, self.d_hit_tri, self.d_faces,
+                         self.d_mask)
+        if self.kind == "glossy":
+            eye = np.asarray(camera.eye, np.float32)
+            mat = parse_material(self.material)
+            self._launch(self._kernel("relight_brdf_coeffs"), nv, self.d_positions,
+                         self.d_normals, self.d_mask, eye[0], eye[1], eye[2], self.d_qdirs,
+                         self.d_qw, self.d_qy, np.uint32(self.q_nz), np.uint32(self.q_nphi),
+                         np.int32(LOBES[mat["kind"]]), np.float32(mat["param"]),
+                         np.float32(self.albedo), np.float32(self.specular), self.d_bcoef)
+        q.finish()
+        self.camera = camera
+        self.camera_seconds = time.perf_counter() - t0
+        return self.camera_seconds
+
+    # -- frames ----------------------------------------------------------------------------
+    def lighting_for(self, lighting: np.ndarray, rotation_deg: float = 0.0) -> np.ndarray:
+        """The transfer's first L**2 coefficients of ``lighting`` turned about +y, float32."""
+        light = np.asarray(lighting, np.float64)
+        if light.ndim != 2 or light.shape[1] != 3 or len(light) < self.n_coeffs:
+            raise ValueError(f"lighting must have shape (>= {self.n_coeffs}, 3), "
+                             f"got {light.shape}")
+        light = light[:self.n_coeffs]
+        if rotation_deg:
+            light = rotate_lighting(light, rotation_about_y(rotation_deg))
+        return np.ascontiguousarray(light, np.float32)
+
+    def frame(self, lighting: np.ndarray, rotation_deg: float = 0.0, exposure: float = 0.0,
+              rgba: bool = True, linear: bool = False) -> Frame:
+        """Relight under SH ``lighting`` (>= L**2, 3) turned by ``rotation_deg`` about +y.
+
+        Returns a :class:`Frame` with the 8-bit image (after 2**exposure) and/or the linear one;
+        timings in ms: lighting (rotation and upload), kernels, readback, total.
+        """
+        if not math.isfinite(exposure):
+            raise ValueError(f"exposure must be finite, got {exposure}")
+        t0 = time.perf_counter()
+        q = self.rt.queue
+        light = self.lighting_for(lighting, rotation_deg)
+        cl.enqueue_copy(q, self.d_light, light)
+        t1 = time.perf_counter()
+        nv = self.n_vertices
+        if self.compressed:
+            k, n, rows = self.n_clusters, self.n_components, self.rows
+            self._launch(self._kernel("relight_cpca_project"), k * (n + 1) * rows, np.uint32(n),
+                         np.uint32(rows), self.d_means, self.d_comps, self.d_light, self.d_proj)
+            if self.kind == "glossy":
+                self._launch(self._kernel("relight_cpca_glossy"), nv, np.uint32(n),
+                             self.d_labels, self.d_coefs, self.d_proj, self.d_bcoef, self.d_mask,
+                             self.d_vrad)
+            else:
+                self._launch(self._kernel("relight_cpca_diffuse"), nv, np.uint32(n),
+                             self.d_labels, self.d_coefs, self.d_proj, self.d_vrad)
+        elif self.kind == "glossy":
+            self._launch(self._kernel("relight_glossy"), nv, self.d_transfer, self.d_bcoef,
+                         self.d_mask, self.d_light, self.d_vrad)
+        else:
+            self._launch(self._kernel("relight_diffuse"), nv, self.d_transfer, self.d_light,
+                         self.d_vrad)
+        self._launch(self._kernel("relight_image"), self._pixels, self.d_hit_tri, self.d_hit_uv,
+                     self.d_dirs, self.d_faces, self.d_vrad, self.d_light,
+                     np.int32(self.background), np.float32(2.0 ** float(exposure)),
+                     self.d_linear, self.d_rgba)
+        q.finish()
+        t2 = time.perf_counter()
+        h, w = self.camera.height, self.camera.width
+        out_rgba = out_lin = None
+        if rgba:
+            out_rgba = np.empty((h, w, 4), np.uint8)
+            cl.enqueue_copy(q, out_rgba, self.d_rgba)
+        if linear:
+            out_lin = np.empty((h, w, 4), np.float32)
+            cl.enqueue_copy(q, out_lin, self.d_linear)
+        t3 = time.perf_counter()
+        ms = {"lighting_ms": 1e3 * (t1 - t0), "kernels_ms": 1e3 * (t2 - t1),
+              "readback_ms": 1e3 * (t3 - t2), "total_ms": 1e3 * (t3 - t0)}
+        return Frame(out_rgba, out_lin, ms)
+
+    def deep_framebuffer(self) -> tuple:
+        """(triangle id (H, W) int32, barycentrics (H, W, 2) float32) read back from the device."""
+        h, w = self.camera.height, self.camera.width
+        tri = np.empty((h, w), np.int32)
+        uv = np.empty((h, w, 2), np.float32)
+        cl.enqueue_copy(self.rt.queue, tri, self.d_hit_tri)
+        cl.enqueue_copy(self.rt.queue, uv, self.d_hit_uv)
+        return tri, uv
+
+    def vertex_values(self, name: str) -> np.ndarray:
+        """A per-vertex buffer read back: "radiance" (V, 3), "mask" (V,), "bcoef" (V, L**2)."""
+        nv = self.n_vertices
+        buf, shape, dtype = {"radiance": (self.d_vrad, (nv, 3), np.float32),
+                             "mask": (self.d_mask, (nv,), np.int32),
+                             "bcoef": (getattr(self, "d_bcoef", None), (nv, self.n_coeffs),
+                                       np.float32)}[name]
+        if buf is None:
+            raise ValueError(f"{name}: only glossy transfer has b(wo)")
+        out = np.empty(shape, dtype)
+        cl.enqueue_copy(self.rt.queue, out, buf)
+        return out
+
+    def describe(self) -> dict:
+        """What a summary, the bench and the viewer print about this session."""
+        return {"type": self.kind, "order": self.order, "form": self.form,
+                "clusters": self.n_clusters, "components": self.n_components,
+                "vertices": self.n_vertices, "device": self.rt.name,
+                "width": self.camera.width, "height": self.camera.height}
+
+
+def load_data(path) -> Union[PRTData, CompressedData]:
+    """A ``NAME.cpca`` or ``NAME.prt`` folder, by its suffix (TransferFileError /
+    CompressedFileError, both ValueErrors, name the file and what is wrong)."""
+    path = Path(path)
+    return load_compressed(path) if path.suffix == ".cpca" else load_transfer(path)
+
+
+def open_session(rt: Runtime, path, camera=None, width: int = 640, height: int = 360,
+                 fov: float = 40.0, background: bool = True) -> RelightSession:
+    """A session on the folder ``path``; without a camera, the mesh framed from +z."""
+    from .orbit import framing_camera
+    data = load_data(path)
+    if camera is None:
+        camera = framing_camera(data.mesh.vertices, fov, width, height)
+    return RelightSession(rt, data, camera, background)
