@@ -90,6 +90,7 @@ class RelightSession:
 
         def upload(a, dtype=np.float32):
             return cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(a, dtype).reshape(-1))
+        zeros = self._zeros
         t0 = time.perf_counter()
         self.d_faces = upload(mesh.triangles, np.int32)
         self.faces = np.ascontiguousarray(mesh.triangles, np.int32)
@@ -102,15 +103,15 @@ class RelightSession:
             self.d_coefs = upload(data.coefficients)
             self.d_means = upload(data.means)
             self.d_comps = upload(data.components)
-            self.d_proj = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 4 * 3 * k * (n + 1) * self.rows)
+            self.d_proj = zeros(4 * 3 * k * (n + 1) * self.rows)
         else:
             self.n_clusters = self.n_components = 0
             self.d_transfer = upload(data.transfer)
         self.d_light = cl.Buffer(ctx, cl.mem_flags.READ_ONLY, 4 * 3 * nc)
         self.d_tmin = upload(np.zeros(1))                 # one ray interval for every ray
         self.d_tmax = upload(np.full(1, np.inf))
-        self.d_vrad = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 4 * 3 * max(1, self.n_vertices))
-        self.d_mask = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 4 * max(1, self.n_vertices))
+        self.d_vrad = zeros(4 * 3 * max(1, self.n_vertices))
+        self.d_mask = zeros(4 * max(1, self.n_vertices))
         if self.kind == "glossy":
             spec = data.spec
             self.material, self.albedo, self.specular = spec.material, spec.albedo, spec.specular
@@ -119,14 +120,19 @@ class RelightSession:
             self.d_qdirs, self.d_qw, self.d_qy = upload(dirs), upload(wts), upload(yq)
             self.d_positions = upload(mesh.vertices)
             self.d_normals = upload(mesh.normals)
-            self.d_bcoef = cl.Buffer(ctx, cl.mem_flags.READ_WRITE,
-                                     4 * nc * max(1, self.n_vertices))
+            self.d_bcoef = zeros(4 * nc * max(1, self.n_vertices))
         self.open_seconds = time.perf_counter() - t0
         self.camera = None
         self._pixels = 0
         self.set_camera(camera)
 
     # -- launching -------------------------------------------------------------------------
+    def _zeros(self, nbytes: int):
+        """A device buffer the kernels write, created zeroed: Oclgrind reports reads of memory
+        reused from freed buffers as uninitialised otherwise, even after a kernel wrote it."""
+        return cl.Buffer(self.rt.ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=np.zeros(max(1, int(nbytes)), np.uint8))
+
     def _kernel(self, name: str):
         return self.rt.kernel("relight.cl", name, self.defines)
 
@@ -146,22 +152,19 @@ class RelightSession:
         orig, dirs = camera_rays(camera)
         n = len(dirs)
         if n != self._pixels:
-            rw = cl.mem_flags.READ_WRITE
-            self.d_orig = cl.Buffer(ctx, rw, 12 * n)
-            self.d_dirs = cl.Buffer(ctx, rw, 12 * n)
-            self.d_hit_t = cl.Buffer(ctx, rw, 4 * n)
-            self.d_hit_tri = cl.Buffer(ctx, rw, 4 * n)
-            self.d_hit_uv = cl.Buffer(ctx, rw, 8 * n)
-            self.d_linear = cl.Buffer(ctx, rw, 16 * n)
-            self.d_rgba = cl.Buffer(ctx, rw, 4 * n)
+            zeros = self._zeros
+            self.d_orig, self.d_dirs = zeros(12 * n), zeros(12 * n)
+            self.d_hit_t, self.d_hit_tri, self.d_hit_uv = zeros(4 * n), zeros(4 * n), zeros(8 * n)
+            self.d_linear, self.d_rgba = zeros(16 * n), zeros(4 * n)
             self._pixels = n
         cl.enqueue_copy(q, self.d_orig, orig)
         cl.enqueue_copy(q, self.d_dirs, dirs)
         nv = self.n_vertices
-        cl.enqueue_fill_buffer(q, self.d_mask, np.int32(0), 0, 4 * max(1, nv))
+        # copies, not enqueue_fill_buffer: Oclgrind counts filled memory as uninitialised
+        cl.enqueue_copy(q, self.d_mask, np.zeros(max(1, nv), np.int32))
         if self.bvh.nodes is None:   # no triangles: every ray escapes
-            cl.enqueue_fill_buffer(q, self.d_hit_tri, np.int32(-1), 0, 4 * n)
-            cl.enqueue_fill_buffer(q, self.d_hit_uv, np.float32(0), 0, 8 * n)
+            cl.enqueue_copy(q, self.d_hit_tri, np.full(n, -1, np.int32))
+            cl.enqueue_copy(q, self.d_hit_uv, np.zeros(2 * n, np.float32))
         else:
             self._launch(self.rt.kernel("traverse.cl", "trace_closest"), n, self.bvh.nodes,
                          self.bvh.verts, self.bvh.tri_ids, self.d_orig, self.d_dirs, self.d_tmin,
