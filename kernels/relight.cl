@@ -14,6 +14,8 @@
  *                          Gauss-Legendre rows x uniform phi, summed a row at a time, then rows
  *   relight_diffuse        out[v] = T[v] . l
  *   relight_glossy         out[v] = b[v] . (M[v] l), visible vertices (0 elsewhere)
+ *   relight_glossy_fold    t[v] = M[v]^T b[v] once per camera: then b . (M l) = t . l, and a
+ *                          frame of glossy transfer costs what a diffuse one does
  *   relight_cpca_project   P[c, j, r] = B_cj[r, :] . l, B_c0 the mean, B_cj component j - 1
  *   relight_cpca_diffuse   out[v] = P[c, 0] + sum_j w_vj P[c, j + 1]          (c = label[v])
  *   relight_cpca_glossy    out[v] = b[v] . (P[c, 0] + sum_j w_vj P[c, j + 1]), visible only
@@ -112,6 +114,25 @@ __kernel void relight_glossy(const uint n, __global const float *transfer,
         }
     }
     vstore3(s, v, out);
+}
+
+__kernel void relight_glossy_fold(const uint n, __global const float *transfer,
+                                  __global const float *bcoef, __global const int *mask,
+                                  __global float *out)
+{
+    const uint v = get_global_id(0);
+    if (v >= n) return;
+    float t[RELIGHT_NC];
+    for (int j = 0; j < RELIGHT_NC; ++j) t[j] = 0.0f;
+    if (mask[v]) {
+        __global const float *m = transfer + (size_t)v * RELIGHT_NC * RELIGHT_NC;
+        __global const float *b = bcoef + (size_t)v * RELIGHT_NC;
+        for (int i = 0; i < RELIGHT_NC; ++i) {
+            const float bi = b[i];
+            for (int j = 0; j < RELIGHT_NC; ++j) t[j] += bi * m[i * RELIGHT_NC + j];
+        }
+    }
+    for (int j = 0; j < RELIGHT_NC; ++j) out[(size_t)v * RELIGHT_NC + j] = t[j];
 }
 
 /* n = k * (n_comp + 1) * rows items; rows = 1 (vectors) or RELIGHT_NC (matrices, D = rows * NC).

@@ -71,11 +71,15 @@ def make(kind, form, rt, rng, size=(20, 14)):
     mesh = bumpy_sphere(rt.oclgrind)
     data = (cpca_data if form == "cpca" else prt_data)(kind, mesh, rng, rt.oclgrind)
     cam = framing_camera(mesh.vertices, 40, *size)
-    return data, cam, RelightSession(rt, data, cam)
+    return data, cam, RelightSession(rt, data, cam, fold=form != "unfolded")
 
 
-@pytest.mark.parametrize("form", ["prt", "cpca"])
-@pytest.mark.parametrize("kind", ["diffuse", "glossy"])
+# unfolded: glossy .prt with b . (M l) every frame instead of (M^T b) . l
+CASES = [(k, f) for k in ("diffuse", "glossy") for f in ("prt", "unfolded", "cpca")
+         if (k, f) != ("diffuse", "unfolded")]
+
+
+@pytest.mark.parametrize("kind, form", CASES)
 def test_each_kernel_matches_its_reference(rt, rng, kind, form):
     data, cam, s = make(kind, form, rt, rng)
     tri, uv = s.deep_framebuffer()
@@ -102,6 +106,10 @@ def test_each_kernel_matches_its_reference(rt, rng, kind, form):
     else:
         want_v = (ref.glossy(data.transfer, b, mask, lit) if kind == "glossy"
                   else ref.diffuse(data.transfer, lit))
+    if kind == "glossy" and form == "prt":
+        folded = ref.glossy_fold(data.transfer, b, mask)
+        assert np.allclose(s.vertex_values("folded"), folded, rtol=1e-5,
+                           atol=1e-5 * np.abs(folded).max())
     got_v = s.vertex_values("radiance")
     scale = np.abs(want_v).max()
     assert np.allclose(got_v, want_v, rtol=1e-5, atol=1e-5 * scale)
@@ -113,8 +121,7 @@ def test_each_kernel_matches_its_reference(rt, rng, kind, form):
     assert diff.max() <= 1 and (diff > 0).mean() < 0.01   # 8-bit rounding at float boundaries
 
 
-@pytest.mark.parametrize("form", ["prt", "cpca"])
-@pytest.mark.parametrize("kind", ["diffuse", "glossy"])
+@pytest.mark.parametrize("kind, form", CASES)
 def test_session_images_equal_host_relighting(rt, rng, kind, form):
     """The whole pipeline against today's host path (float64 numpy exit radiance, DeviceBVH
     rays, numpy interpolation), also after a camera move, and the 8-bit image against

@@ -1,5 +1,7 @@
 """``pyclrender relight NAME.prt --env MAP -o out.exr``: an image of stored transfer, relit.
 
+One frame of a :class:`~pyclrender.relight.session.RelightSession` (the viewer's and ``bench
+relight``'s engine): exit radiance and the image by the kernels of ``kernels/relight.cl``.
 ``NAME.cpca`` (from ``pyclrender compress``) is relit from its compressed form: the lighting is
 projected once per cluster, then every vertex sums its cluster's projections by its coefficients.
 """
@@ -51,20 +53,15 @@ def _vector(text: str, what: str):
 
 def default_camera(vertices: np.ndarray, fov: float, width: int, height: int, up):
     """Looking at the bounding box's centre along -z, far enough to frame its sphere."""
-    from ..scene.camera import Camera
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
-    half = math.radians(fov) / 2.0 * min(1.0, width / height)
-    dist = 1.1 * radius / math.sin(half)
-    return Camera(tuple(centre + (0.0, 0.0, dist)), tuple(centre), up, fov, width, height)
+    from ..relight.orbit import framing_camera
+    return framing_camera(vertices, fov, width, height, up)
 
 
 def run(args) -> int:
     from ..imageio import write_exr, write_png
-    from ..prt.lighting import parse_environment, rotate_lighting, rotation_about_y
+    from ..prt.lighting import parse_environment
     from ..prt.mesh import load_prt_mesh
-    from ..prt.relight import exit_radiance, render_relit
+    from ..relight.session import RelightSession
     from ..prt.compressed import CompressedFileError, load_compressed
     from ..prt.storage import TransferFileError, load_transfer
     from ..scene.camera import Camera
@@ -94,8 +91,6 @@ def run(args) -> int:
         light, env_name = parse_environment(args.env, order)
     except (TransferFileError, CompressedFileError, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    if args.rotate:
-        light = rotate_lighting(light, rotation_about_y(args.rotate))
     up = _vector(args.up, "--up")
     try:
         if args.camera:
@@ -113,8 +108,9 @@ def run(args) -> int:
     try:
         import time
         t0 = time.perf_counter()
-        radiance = exit_radiance(data, light, camera.eye)
-        layers = render_relit(rt, data, light, camera, vertex_radiance=radiance)
+        session = RelightSession(rt, data, camera)
+        frame = session.frame(light, rotation_deg=args.rotate, rgba=False, linear=True)
+        layers = frame.layers()
         seconds = time.perf_counter() - t0
     finally:
         rt.close()
@@ -127,6 +123,8 @@ def run(args) -> int:
     summary = {"exr": str(out), "png": str(png), "resolution": [camera.width, camera.height],
                "type": kind, "order": order, "env": env_name, "compressed": compressed,
                "seconds": seconds, "device": rt.name,
+               "open_seconds": session.open_seconds, "camera_seconds": session.camera_seconds,
+               "frame_ms": frame.timings["total_ms"],
                "coverage": float(layers["alpha"][..., 0].mean())}
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -32,6 +32,12 @@ def glossy(transfer: np.ndarray, bcoef: np.ndarray, mask: np.ndarray,
     return np.where(np.asarray(mask)[:, None] != 0, out, 0.0)
 
 
+def glossy_fold(transfer: np.ndarray, bcoef: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(V, NC) = M_v^T b_v where mask[v], else 0: glossy(...) == diffuse(glossy_fold(...), l)."""
+    t = np.einsum("vij,vi->vj", np.asarray(transfer, np.float64), np.asarray(bcoef, np.float64))
+    return np.where(np.asarray(mask)[:, None] != 0, t, 0.0)
+
+
 def cpca_project(means: np.ndarray, comps: np.ndarray, rows: int,
                  light: np.ndarray) -> np.ndarray:
     """(k, n + 1, rows, 3): the mean's and every component's (rows, NC) matrix applied to l."""

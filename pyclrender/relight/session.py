@@ -64,10 +64,14 @@ class RelightSession:
     camera : Camera
     background : bool, default=True
         Show the (band-limited) environment where rays escape; black otherwise.
+    fold : bool, default=True
+        Glossy transfer matrices: fold b(wo) into them once per camera (t = M^T b, then a frame
+        is t . l, as cheap as diffuse) instead of b . (M l) every frame (the same numbers up to
+        rounding). False keeps the per-frame product, which reads all of M every frame.
     """
 
     def __init__(self, rt: Runtime, data: Union[PRTData, CompressedData], camera,
-                 background: bool = True):
+                 background: bool = True, fold: bool = True):
         self.rt, self.data, self.background = rt, data, bool(background)
         self.compressed = isinstance(data, CompressedData)
         self.form = "cpca" if self.compressed else "prt"
@@ -121,6 +125,9 @@ class RelightSession:
             self.d_positions = upload(mesh.vertices)
             self.d_normals = upload(mesh.normals)
             self.d_bcoef = zeros(4 * nc * max(1, self.n_vertices))
+        self.fold = bool(fold) and self.kind == "glossy" and not self.compressed
+        if self.fold:
+            self.d_folded = zeros(4 * nc * max(1, self.n_vertices))
         self.open_seconds = time.perf_counter() - t0
         self.camera = None
         self._pixels = 0
@@ -179,6 +186,9 @@ class RelightSession:
                          self.d_qw, self.d_qy, np.uint32(self.q_nz), np.uint32(self.q_nphi),
                          np.int32(LOBES[mat["kind"]]), np.float32(mat["param"]),
                          np.float32(self.albedo), np.float32(self.specular), self.d_bcoef)
+        if self.fold:
+            self._launch(self._kernel("relight_glossy_fold"), nv, self.d_transfer, self.d_bcoef,
+                         self.d_mask, self.d_folded)
         q.finish()
         self.camera = camera
         self.camera_seconds = time.perf_counter() - t0
@@ -222,6 +232,9 @@ class RelightSession:
             else:
                 self._launch(self._kernel("relight_cpca_diffuse"), nv, np.uint32(n),
                              self.d_labels, self.d_coefs, self.d_proj, self.d_vrad)
+        elif self.fold:
+            self._launch(self._kernel("relight_diffuse"), nv, self.d_folded, self.d_light,
+                         self.d_vrad)
         elif self.kind == "glossy":
             self._launch(self._kernel("relight_glossy"), nv, self.d_transfer, self.d_bcoef,
                          self.d_mask, self.d_light, self.d_vrad)
@@ -257,14 +270,18 @@ class RelightSession:
         return tri, uv
 
     def vertex_values(self, name: str) -> np.ndarray:
-        """A per-vertex buffer read back: "radiance" (V, 3), "mask" (V,), "bcoef" (V, L**2)."""
+        """A per-vertex buffer read back: "radiance" (V, 3), "mask" (V,), "bcoef" (V, L**2),
+        "folded" (V, L**2)."""
         nv = self.n_vertices
         buf, shape, dtype = {"radiance": (self.d_vrad, (nv, 3), np.float32),
                              "mask": (self.d_mask, (nv,), np.int32),
                              "bcoef": (getattr(self, "d_bcoef", None), (nv, self.n_coeffs),
-                                       np.float32)}[name]
+                                       np.float32),
+                             "folded": (getattr(self, "d_folded", None), (nv, self.n_coeffs),
+                                        np.float32)}[name]
         if buf is None:
-            raise ValueError(f"{name}: only glossy transfer has b(wo)")
+            raise ValueError(f"{name}: not kept by this session (b(wo): glossy only; folded: "
+                             "glossy .prt with fold=True)")
         out = np.empty(shape, dtype)
         cl.enqueue_copy(self.rt.queue, out, buf)
         return out
@@ -272,7 +289,7 @@ class RelightSession:
     def describe(self) -> dict:
         """What a summary, the bench and the viewer print about this session."""
         return {"type": self.kind, "order": self.order, "form": self.form,
-                "clusters": self.n_clusters, "components": self.n_components,
+                "clusters": self.n_clusters, "components": self.n_components, "fold": self.fold,
                 "vertices": self.n_vertices, "device": self.rt.name,
                 "width": self.camera.width, "height": self.camera.height}
 
@@ -285,10 +302,10 @@ def load_data(path) -> Union[PRTData, CompressedData]:
 
 
 def open_session(rt: Runtime, path, camera=None, width: int = 640, height: int = 360,
-                 fov: float = 40.0, background: bool = True) -> RelightSession:
+                 fov: float = 40.0, background: bool = True, fold: bool = True) -> RelightSession:
     """A session on the folder ``path``; without a camera, the mesh framed from +z."""
     from .orbit import framing_camera
     data = load_data(path)
     if camera is None:
         camera = framing_camera(data.mesh.vertices, fov, width, height)
-    return RelightSession(rt, data, camera, background)
+    return RelightSession(rt, data, camera, background, fold)
