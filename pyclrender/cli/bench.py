@@ -51,6 +51,33 @@ def register(sub, add_device_option) -> None:
     q.add_argument("--json", action="store_true")
     q.set_defaults(run=run_prt)
 
+    e = bsub.add_parser("relight", help="ms a relit frame (rotating environment) and a camera "
+                                        "move: diffuse, glossy and LPCA-compressed glossy")
+    add_device_option(e)
+    e.add_argument("--mesh", help="mesh file (default: ../shared/data/meshes/horse.ply)")
+    e.add_argument("--env", help="environment map or constant:R,G,B (default: "
+                                 "../shared/data/envmaps/noon_grass_1k.hdr)")
+    e.add_argument("--sizes", default="640x360,1280x720", help="WxH,... (default 640x360,1280x720)")
+    e.add_argument("--order", type=int, default=5, help="SH order (bands) of the transfer")
+    e.add_argument("--samples", type=int, default=256, help="transfer directions a vertex")
+    e.add_argument("--clusters", type=int, default=256, help="LPCA k (default 256)")
+    e.add_argument("--components", type=int, default=8, help="LPCA n (default 8)")
+    e.add_argument("--lpca-iter", type=int, default=3,
+                   help="LPCA iterations at most when compressing on first use (default 3, to "
+                        "keep the first run in minutes)")
+    e.add_argument("--lpca-init", default="random", help="LPCA seeding on first use (default "
+                                                         "random: k-means++-style seeding of "
+                                                         "k = 256 takes much longer)")
+    e.add_argument("--frames", type=int, default=30, help="timed frames (median reported)")
+    e.add_argument("--moves", type=int, default=3, help="timed camera moves (median reported)")
+    e.add_argument("--no-fold", action="store_true",
+                   help="glossy .prt: b . (M l) every frame instead of b folded into M per camera")
+    e.add_argument("--cache", metavar="DIR", help="transfer and compression cache (default "
+                                                  "~/.cache/pyclrender/relight)")
+    e.add_argument("--out", metavar="DIR", help="write DIR/relight.csv")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(run=run_relight)
+
     c = bsub.add_parser("lpca", help="SortCluster-LPCA vs brute force, and seeding")
     add_device_option(c)
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
@@ -233,3 +260,62 @@ def run_prt(args) -> int:
     return _report(rows, COLUMNS, args, "prt",
                    f"bench prt on {rt.name}: {args.samples} directions a vertex, "
                    f"{args.bounces} bounces")
+
+
+def _sizes(text: str) -> list:
+    from . import UsageError
+    out = []
+    for part in text.split(","):
+        w, _, h = part.strip().lower().partition("x")
+        try:
+            size = (int(w), int(h))
+        except ValueError:
+            raise UsageError(f"--sizes {text!r}: expected WxH,... like 640x360") from None
+        if min(size) < 1 or max(size) > 16384:
+            raise UsageError(f"--sizes {text!r}: {part.strip()} is outside 1..16384")
+        out.append(size)
+    return out
+
+
+def run_relight(args) -> int:
+    import sys
+    import time
+
+    from ..benchmarks.relight import COLUMNS, bench_relight, cache_dir
+    from ..compression.seeding import INITS
+    from ..prt.lighting import parse_environment
+    from ..prt.spec import MAX_ORDER
+    from . import UsageError
+    _positive(samples=args.samples, clusters=args.clusters, components=args.components,
+              frames=args.frames, moves=args.moves, **{"lpca-iter": args.lpca_iter})
+    if not 1 <= args.order <= MAX_ORDER:
+        raise UsageError(f"--order must be in 1..{MAX_ORDER}, got {args.order}")
+    if args.lpca_init not in INITS:
+        raise UsageError(f"--lpca-init {args.lpca_init!r}: expected one of {list(INITS)}")
+    sizes = _sizes(args.sizes)
+    mesh = Path(args.mesh) if args.mesh else default_mesh()
+    if mesh is None or not mesh.is_file():
+        raise UsageError(f"mesh {mesh or 'horse.ply'} not found: pass --mesh FILE (the default "
+                         "is ../shared/data/meshes/horse.ply from the project root)")
+    env = args.env or shared_data("envmaps", "noon_grass_1k.hdr") or "constant:1,1,1"
+    try:
+        light, env_name = parse_environment(str(env), 8)   # once; each order takes its head
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    cache = Path(args.cache) if args.cache else cache_dir()
+    rt = get_runtime(args.device)
+    t0 = time.perf_counter()
+    try:
+        rows = bench_relight(rt, mesh, lambda order: light[:order * order], sizes,
+                             order=args.order, samples=args.samples, clusters=args.clusters,
+                             components=args.components, lpca_iter=args.lpca_iter,
+                             lpca_init=args.lpca_init, frames=args.frames, moves=args.moves,
+                             fold=not args.no_fold, cache=cache,
+                             progress=lambda m: print(m, file=sys.stderr, flush=True))
+    finally:
+        rt.close()
+    fold = "b(wo) folded into M per camera" if not args.no_fold else "b . (M l) every frame"
+    return _report(rows, COLUMNS, args, "relight",
+                   f"bench relight on {rt.name}: {mesh.name} under {env_name} turning, "
+                   f"median of {args.frames} frames, {args.moves} camera moves; glossy {fold}; "
+                   f"cache {cache}; {time.perf_counter() - t0:.0f} s in all")
