@@ -11,9 +11,9 @@ from typing import Optional, Sequence
 
 from ..device import DeviceChoiceError, KernelBuildError, NoOpenCLError
 from ..scene.errors import SceneError
-from . import bench, compress, devices, precompute, relight, render, selfcheck
+from . import bench, compress, devices, precompute, relight, render, selfcheck, view
 
-COMMANDS = (devices, selfcheck, render, precompute, compress, relight, bench)
+COMMANDS = (devices, selfcheck, render, precompute, compress, relight, view, bench)
 
 
 class UsageError(ValueError):
