@@ -185,10 +185,47 @@ __kernel void relight_cpca_glossy(const uint n, const uint n_comp, __global cons
     vstore3(s, v, out);
 }
 
-inline float relight_srgb(float x)
+/* sum_i l_i Y_i(d): sh.h's recurrence, but summed as it goes instead of filling an array (a
+ * private array a pixel made relight_image ~7x slower on PoCL). */
+inline float3 relight_sh_radiance(float3 d, __global const float *light)
 {
-    x = clamp(x, 0.0f, 1.0f);
-    return x <= 0.0031308f ? 12.92f * x : 1.055f * pow(x, 1.0f / 2.4f) - 0.055f;
+    float3 acc = (float3)(0.0f);
+    float c = 1.0f, s = 0.0f;
+    #pragma unroll
+    for (int m = 0; m <= RELIGHT_LMAX; ++m) {
+        float q_prev = 0.0f, q = SH_DIAG[m];
+        #pragma unroll
+        for (int l = m; l <= RELIGHT_LMAX; ++l) {
+            if (l > m) {
+                const int p = l * (l + 1) / 2 + m;
+                const float q_next = SH_A[p] * (d.z * q - SH_B[p] * q_prev);
+                q_prev = q;
+                q = q_next;
+            }
+            const int i = l * (l + 1);
+            if (m == 0) {
+                acc += q * vload3(i, light);
+            } else {
+                acc += (q * c) * vload3(i + m, light) + (q * s) * vload3(i - m, light);
+            }
+        }
+        const float c_next = d.x * c - d.y * s;
+        s = d.x * s + d.y * c;
+        c = c_next;
+    }
+    return acc;
+}
+
+/* round(255 * srgb_encode(x)) as the number of thresholds x reaches: thr[k - 1] is the linear
+ * value whose encoding is (k - 0.5) / 255 (k = 1..255, ascending; the session computes them in
+ * float64), found by an 8-step binary search. Exact to the threshold's float32 rounding, and
+ * ~10x cheaper on PoCL than pow() for every channel; NaN and x <= 0 give 0. */
+inline uchar relight_srgb8(float x, __global const float *thr)
+{
+    uint lo = 0;
+    for (uint step = 128; step > 0; step >>= 1)
+        if (x >= thr[lo + step - 1]) lo += step;
+    return (uchar)lo;
 }
 
 /* background: 1 to show the SH environment where rays escape (its band-limited radiance), 0 for
@@ -198,7 +235,8 @@ __kernel void relight_image(const uint n_pix, __global const int *hit_tri,
                             __global const float *hit_uv, __global const float *dirs,
                             __global const int *faces, __global const float *vrad,
                             __global const float *light, const int background, const float scale,
-                            __global float *out_linear, __global uchar *out_rgba)
+                            __global const float *srgb_thr, __global float *out_linear,
+                            __global uchar *out_rgba)
 {
     const uint p = get_global_id(0);
     if (p >= n_pix) return;
@@ -211,16 +249,12 @@ __kernel void relight_image(const uint n_pix, __global const int *hit_tri,
             uv.x * vload3(faces[3 * tri + 1], vrad) + uv.y * vload3(faces[3 * tri + 2], vrad);
         a = 1.0f;
     } else if (background) {
-        float y[RELIGHT_NC];
-        const float3 d = vload3(p, dirs);
-        sh_eval(d.x, d.y, d.z, RELIGHT_LMAX, y);
-        for (int i = 0; i < RELIGHT_NC; ++i) c += y[i] * vload3(i, light);
+        c = relight_sh_radiance(vload3(p, dirs), light);
     }
     vstore4((float4)(c, a), p, out_linear);
     float3 x = select(c, (float3)(0.0f), isnan(c) || isinf(c) || c < 0.0f);
     x *= scale;
-    const uchar4 px = (uchar4)((uchar)rint(255.0f * relight_srgb(x.x)),
-                               (uchar)rint(255.0f * relight_srgb(x.y)),
-                               (uchar)rint(255.0f * relight_srgb(x.z)), (uchar)255);
+    const uchar4 px = (uchar4)(relight_srgb8(x.x, srgb_thr), relight_srgb8(x.y, srgb_thr),
+                               relight_srgb8(x.z, srgb_thr), (uchar)255);
     vstore4(px, p, out_rgba);
 }

@@ -174,3 +174,16 @@ def test_orbit_keeps_target_and_clamps_pitch():
     assert np.allclose(back.eye, cam.eye)
     with pytest.raises(ValueError, match="zoom"):
         orbit(cam, zoom=0.0)
+
+
+def test_srgb_thresholds_give_tonemap_srgb():
+    """relight_srgb8 counts the thresholds a value reaches; that count is tonemap_srgb's 8 bits."""
+    from pyclrender.relight.session import srgb_thresholds
+    thr = srgb_thresholds()
+    assert np.all(np.diff(thr) > 0) and thr[0] > 0 and thr[-1] < 1
+    x = np.concatenate([np.linspace(0, 1.2, 200001), np.geomspace(1e-7, 1e-2, 20001)])
+    count = np.searchsorted(thr.astype(np.float64), x, side="right")
+    want = tonemap_srgb(x[:, None])[:, 0]
+    near = np.min(np.abs(x[:, None] - thr[None, :].astype(np.float64)), axis=1) < 1e-7
+    assert np.array_equal(count[~near], want[~near])
+    assert np.abs(count.astype(int) - want).max() <= 1

@@ -36,6 +36,14 @@ LOBES = {"phong": 1, "ward": 2}   # RELIGHT_LOBE_* in relight.cl
 LOCAL_SIZE = 64                   # as the traversal kernels: PoCL's own choice is slower
 
 
+def srgb_thresholds() -> np.ndarray:
+    """float32 (255,): the linear value where round(255 * srgb_encode(x)) steps to k = 1..255,
+    i.e. the sRGB decoding of (k - 0.5) / 255 (relight_srgb8 in relight.cl)."""
+    e = (np.arange(1, 256) - 0.5) / 255.0
+    return np.where(e <= 12.92 * 0.0031308, e / 12.92, ((e + 0.055) / 1.055) ** 2.4).astype(
+        np.float32)
+
+
 @dataclass
 class Frame:
     """One relit image: 8-bit sRGB RGBA (H, W, 4), the linear RGBA float (H, W, 4; a = coverage)
@@ -112,6 +120,7 @@ class RelightSession:
             self.n_clusters = self.n_components = 0
             self.d_transfer = upload(data.transfer)
         self.d_light = cl.Buffer(ctx, cl.mem_flags.READ_ONLY, 4 * 3 * nc)
+        self.d_srgb = upload(srgb_thresholds())
         self.d_tmin = upload(np.zeros(1))                 # one ray interval for every ray
         self.d_tmax = upload(np.full(1, np.inf))
         self.d_vrad = zeros(4 * 3 * max(1, self.n_vertices))
@@ -244,7 +253,7 @@ class RelightSession:
         self._launch(self._kernel("relight_image"), self._pixels, self.d_hit_tri, self.d_hit_uv,
                      self.d_dirs, self.d_faces, self.d_vrad, self.d_light,
                      np.int32(self.background), np.float32(2.0 ** float(exposure)),
-                     self.d_linear, self.d_rgba)
+                     self.d_srgb, self.d_linear, self.d_rgba)
         q.finish()
         t2 = time.perf_counter()
         h, w = self.camera.height, self.camera.width
