@@ -25,6 +25,9 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=360)
     p.add_argument("--fov", type=float, default=40.0, help="vertical field of view, degrees")
+    p.add_argument("--up", default="0,1,0", help="the mesh's up axis: the camera's up and the "
+                                                 "orbit's pole (default 0,1,0; the shared horse "
+                                                 "stands along 0,0,1)")
     add_device_option(p)
     p.set_defaults(run=run)
 
@@ -46,7 +49,9 @@ def run(args) -> int:
             raise UsageError(f"--{name} must be in 1..8192, got {getattr(args, name)}")
     try:
         data = load_data(args.prt)
-        camera = framing_camera(data.mesh.vertices, args.fov, args.width, args.height)
+        from .relight import _vector
+        up = _vector(args.up, "--up")
+        camera = framing_camera(data.mesh.vertices, args.fov, args.width, args.height, up)
         order = data.spec.order
         envs = []
         for text in args.env or ["constant:1,1,1"]:

@@ -13,31 +13,38 @@ MAX_PITCH = 89.0   # degrees: the view never reaches the up axis, where up x for
 
 def framing_camera(vertices: np.ndarray, fov: float, width: int, height: int,
                    up=(0.0, 1.0, 0.0)) -> Camera:
-    """Looking at the bounding box's centre along -z, far enough to frame its sphere."""
+    """Looking at the bounding box's centre along -z (along +y when ``up`` is near z), far enough
+    to frame its sphere."""
+    u = np.asarray(up, dtype=np.float64)
+    side = np.array([0.0, 0.0, 1.0])
+    if abs(u @ side) > 0.7 * np.linalg.norm(u):
+        side = np.array([0.0, -1.0, 0.0])
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     centre = (lo + hi) / 2.0
     radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
     half = math.radians(fov) / 2.0 * min(1.0, width / height)
     dist = 1.1 * radius / math.sin(half)
-    return Camera(tuple(centre + (0.0, 0.0, dist)), tuple(centre), up, fov, width, height)
+    return Camera(tuple(centre + dist * side), tuple(centre), tuple(up), fov, width, height)
 
 
 def orbit(camera: Camera, yaw: float = 0.0, pitch: float = 0.0, zoom: float = 1.0) -> Camera:
-    """``camera`` turned about its target: ``yaw`` degrees about +y, ``pitch`` degrees up
-    (clamped to +-89 from the horizontal), the distance divided by ``zoom`` (> 0)."""
+    """``camera`` turned about its target: ``yaw`` degrees about its up vector, ``pitch`` degrees
+    toward it (the elevation clamped to +-89 degrees), the distance divided by ``zoom`` (> 0)."""
     for name, v in (("yaw", yaw), ("pitch", pitch), ("zoom", zoom)):
         if not math.isfinite(v):
             raise ValueError(f"{name} must be finite, got {v}")
     if zoom <= 0:
         raise ValueError(f"zoom must be > 0, got {zoom}")
     target = np.asarray(camera.target)
+    u = np.asarray(camera.up) / np.linalg.norm(camera.up)
     off = np.asarray(camera.eye) - target
     dist = float(np.linalg.norm(off))
-    az = math.atan2(off[0], off[2]) + math.radians(yaw)
-    el = math.degrees(math.asin(max(-1.0, min(1.0, off[1] / dist)))) + pitch
+    flat = off - (off @ u) * u                  # the view's heading: yaw 0 keeps it
+    a = flat / np.linalg.norm(flat)             # nonzero: Camera refuses up along the view
+    b = np.cross(u, a)
+    el = math.degrees(math.asin(max(-1.0, min(1.0, float(off @ u) / dist)))) + pitch
     el = math.radians(max(-MAX_PITCH, min(MAX_PITCH, el)))
-    d = dist / zoom
-    eye = target + d * np.array([math.cos(el) * math.sin(az), math.sin(el),
-                                 math.cos(el) * math.cos(az)])
-    return Camera(tuple(eye), camera.target, (0.0, 1.0, 0.0), camera.fov, camera.width,
-                  camera.height)
+    az = math.radians(yaw)
+    eye = target + (dist / zoom) * (math.cos(el) * (math.cos(az) * a + math.sin(az) * b) +
+                                    math.sin(el) * u)
+    return Camera(tuple(eye), camera.target, camera.up, camera.fov, camera.width, camera.height)

@@ -6,7 +6,7 @@ const viewer = {
   ws: null, id: 0, frames: 0, lastFrame: null, pendingMeta: null, retry: 250,
   state: { env: 0, rotation: 0, exposure: 0, yaw: 0, pitch: 0, zoom: 1 },
 };
-window.viewer = viewer;
+window.viewer = viewer;          // for the tests and the console
 const $ = (id) => document.getElementById(id);
 const canvas = $("view"), ctx2d = canvas.getContext("2d");
 
@@ -102,4 +102,5 @@ canvas.addEventListener("wheel", (e) => {
   send({ zoom: zoom });
 }, { passive: false });
 
+viewer.send = send;
 connect();
