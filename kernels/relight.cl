@@ -19,6 +19,7 @@
  *   relight_cpca_project   P[c, j, r] = B_cj[r, :] . l, B_c0 the mean, B_cj component j - 1
  *   relight_cpca_diffuse   out[v] = P[c, 0] + sum_j w_vj P[c, j + 1]          (c = label[v])
  *   relight_cpca_glossy    out[v] = b[v] . (P[c, 0] + sum_j w_vj P[c, j + 1]), visible only
+ *   relight_background_basis  per camera: Y(d) of the pixels whose rays escape
  *   relight_image          per pixel: vertex values interpolated with the hit's barycentrics,
  *                          or the SH environment where the ray escapes; linear RGBA float
  *                          (a = coverage) and 8-bit sRGB RGBA after 2**exposure
@@ -185,35 +186,18 @@ __kernel void relight_cpca_glossy(const uint n, const uint n_comp, __global cons
     vstore3(s, v, out);
 }
 
-/* sum_i l_i Y_i(d): sh.h's recurrence, but summed as it goes instead of filling an array (a
- * private array a pixel made relight_image ~7x slower on PoCL). */
-inline float3 relight_sh_radiance(float3 d, __global const float *light)
+/* Once per camera: Y_i(d) of every pixel whose ray escapes, stored plane by plane
+ * (y_bg[i * n_pix + p]), so a frame's background is a dot product per pixel rather than the SH
+ * recurrence (which was most of relight_image on PoCL). Pixels that hit are not written. */
+__kernel void relight_background_basis(const uint n_pix, __global const int *hit_tri,
+                                       __global const float *dirs, __global float *y_bg)
 {
-    float3 acc = (float3)(0.0f);
-    float c = 1.0f, s = 0.0f;
-    #pragma unroll
-    for (int m = 0; m <= RELIGHT_LMAX; ++m) {
-        float q_prev = 0.0f, q = SH_DIAG[m];
-        #pragma unroll
-        for (int l = m; l <= RELIGHT_LMAX; ++l) {
-            if (l > m) {
-                const int p = l * (l + 1) / 2 + m;
-                const float q_next = SH_A[p] * (d.z * q - SH_B[p] * q_prev);
-                q_prev = q;
-                q = q_next;
-            }
-            const int i = l * (l + 1);
-            if (m == 0) {
-                acc += q * vload3(i, light);
-            } else {
-                acc += (q * c) * vload3(i + m, light) + (q * s) * vload3(i - m, light);
-            }
-        }
-        const float c_next = d.x * c - d.y * s;
-        s = d.x * s + d.y * c;
-        c = c_next;
-    }
-    return acc;
+    const uint p = get_global_id(0);
+    if (p >= n_pix || hit_tri[p] >= 0) return;
+    float y[RELIGHT_NC];
+    const float3 d = vload3(p, dirs);
+    sh_eval(d.x, d.y, d.z, RELIGHT_LMAX, y);
+    for (int i = 0; i < RELIGHT_NC; ++i) y_bg[(size_t)i * n_pix + p] = y[i];
 }
 
 /* round(255 * srgb_encode(x)) as the number of thresholds x reaches: thr[k - 1] is the linear
@@ -228,15 +212,16 @@ inline uchar relight_srgb8(float x, __global const float *thr)
     return (uchar)lo;
 }
 
-/* background: 1 to show the SH environment where rays escape (its band-limited radiance), 0 for
- * black. scale = 2**exposure for the 8-bit image only; the linear one is unscaled. NaN, infinite
+/* background: 1 to show the SH environment where rays escape (its band-limited radiance, from
+ * y_bg of relight_background_basis), 0 for black; write_linear: 0 skips the float image.
+ * scale = 2**exposure for the 8-bit image only; the linear one is unscaled. NaN, infinite
  * and negative values show as black in the 8-bit image, as tonemap_srgb does. */
 __kernel void relight_image(const uint n_pix, __global const int *hit_tri,
-                            __global const float *hit_uv, __global const float *dirs,
-                            __global const int *faces, __global const float *vrad,
-                            __global const float *light, const int background, const float scale,
-                            __global const float *srgb_thr, __global float *out_linear,
-                            __global uchar *out_rgba)
+                            __global const float *hit_uv, __global const int *faces, __global const float *vrad,
+                            __global const float *light, const int background,
+                            __global const float *y_bg, const float scale,
+                            __global const float *srgb_thr, const int write_linear,
+                            __global float *out_linear, __global uchar *out_rgba)
 {
     const uint p = get_global_id(0);
     if (p >= n_pix) return;
@@ -249,9 +234,9 @@ __kernel void relight_image(const uint n_pix, __global const int *hit_tri,
             uv.x * vload3(faces[3 * tri + 1], vrad) + uv.y * vload3(faces[3 * tri + 2], vrad);
         a = 1.0f;
     } else if (background) {
-        c = relight_sh_radiance(vload3(p, dirs), light);
+        for (int i = 0; i < RELIGHT_NC; ++i) c += y_bg[(size_t)i * n_pix + p] * vload3(i, light);
     }
-    vstore4((float4)(c, a), p, out_linear);
+    if (write_linear) vstore4((float4)(c, a), p, out_linear);
     float3 x = select(c, (float3)(0.0f), isnan(c) || isinf(c) || c < 0.0f);
     x *= scale;
     const uchar4 px = (uchar4)(relight_srgb8(x.x, srgb_thr), relight_srgb8(x.y, srgb_thr),

@@ -172,6 +172,8 @@ class RelightSession:
             self.d_orig, self.d_dirs = zeros(12 * n), zeros(12 * n)
             self.d_hit_t, self.d_hit_tri, self.d_hit_uv = zeros(4 * n), zeros(4 * n), zeros(8 * n)
             self.d_linear, self.d_rgba = zeros(16 * n), zeros(4 * n)
+            # the background's SH basis per pixel (only escaping pixels are written and read)
+            self.d_ybg = zeros(4 * self.n_coeffs * n if self.background else 4)
             self._pixels = n
         cl.enqueue_copy(q, self.d_orig, orig)
         cl.enqueue_copy(q, self.d_dirs, dirs)
@@ -187,6 +189,9 @@ class RelightSession:
                          self.d_tmax, np.uint32(0), self.d_hit_t, self.d_hit_tri, self.d_hit_uv)
             self._launch(self._kernel("relight_mark_visible"), n, self.d_hit_tri, self.d_faces,
                          self.d_mask)
+        if self.background:
+            self._launch(self._kernel("relight_background_basis"), n, self.d_hit_tri,
+                         self.d_dirs, self.d_ybg)
         if self.kind == "glossy":
             eye = np.asarray(camera.eye, np.float32)
             mat = parse_material(self.material)
@@ -251,9 +256,9 @@ class RelightSession:
             self._launch(self._kernel("relight_diffuse"), nv, self.d_transfer, self.d_light,
                          self.d_vrad)
         self._launch(self._kernel("relight_image"), self._pixels, self.d_hit_tri, self.d_hit_uv,
-                     self.d_dirs, self.d_faces, self.d_vrad, self.d_light,
-                     np.int32(self.background), np.float32(2.0 ** float(exposure)),
-                     self.d_srgb, self.d_linear, self.d_rgba)
+                     self.d_faces, self.d_vrad, self.d_light,
+                     np.int32(self.background), self.d_ybg, np.float32(2.0 ** float(exposure)),
+                     self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
         q.finish()
         t2 = time.perf_counter()
         h, w = self.camera.height, self.camera.width
