@@ -41,7 +41,7 @@ def test_bench_relight_writes_its_table_and_reuses_the_cache(pocl, tmp_path, cap
         assert float(r["frame_ms"]) > 0 and float(r["camera_move_ms"]) > 0
         assert np.isclose(float(r["fps"]) * float(r["frame_ms"]), 1000.0, rtol=1e-3)
         parts = sum(float(r[k]) for k in ("lighting_ms", "kernels_ms", "readback_ms"))
-        assert parts <= float(r["frame_ms"]) * 1.01
+        assert np.isclose(parts, float(r["frame_ms"]), rtol=1e-3)   # the median frame's split
         assert (r["clusters"], r["components"]) == (("4", "2") if r["form"] == "cpca"
                                                     else ("0", "0"))
     assert main(args) == 0                       # second run: nothing computed again

@@ -66,21 +66,19 @@ def cached_compression(rt: Runtime, prt: Path, k: int, n: int, max_iter: int, in
 
 
 def time_session(session: RelightSession, light: np.ndarray, frames: int, moves: int) -> dict:
-    """Medians over ``frames`` frames, the environment turned 360 / frames degrees each, and over
-    ``moves`` orbit steps of 10 degrees."""
+    """The median frame of ``frames`` (the environment turned 360 / frames degrees each; its
+    stage times, which add up to its total) and the median of ``moves`` orbit steps of 10
+    degrees."""
     for i in range(2):                              # warm-up: kernel builds, first touches
         session.frame(light, rotation_deg=7.0 * i)
-    ms = {key: [] for key in ("lighting_ms", "kernels_ms", "readback_ms", "total_ms")}
-    for i in range(frames):
-        t = session.frame(light, rotation_deg=360.0 * i / frames).timings
-        for key in ms:
-            ms[key].append(t[key])
+    timings = [session.frame(light, rotation_deg=360.0 * i / frames).timings
+               for i in range(frames)]
+    med = sorted(timings, key=lambda t: t["total_ms"])[(frames - 1) // 2]   # the lower median
     base = session.camera
     moves_ms = []
     for i in range(moves):
         moves_ms.append(1e3 * session.set_camera(orbit(base, yaw=10.0 * (i + 1))))
     session.set_camera(base)
-    med = {key: statistics.median(v) for key, v in ms.items()}
     return {"frame_ms": med["total_ms"], "fps": 1e3 / med["total_ms"],
             "camera_move_ms": statistics.median(moves_ms), "lighting_ms": med["lighting_ms"],
             "kernels_ms": med["kernels_ms"], "readback_ms": med["readback_ms"], "frames": frames}
