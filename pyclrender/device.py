@@ -105,6 +105,22 @@ def describe(device, index: Optional[int] = None) -> dict:
     return info
 
 
+def describe_all() -> list:
+    """:func:`describe` of every device in ``--device`` index order, each with ``default`` (the one
+    chosen when no device is named; none when only Oclgrind is present or PYOPENCL_CTX names
+    nothing)."""
+    devices = all_devices()
+    rows = [describe(d, i) for i, d in enumerate(devices)]
+    try:
+        default = choose_device(None)
+        default_index = next(i for i, d in enumerate(devices) if d == default)
+    except (DeviceChoiceError, NoOpenCLError, StopIteration):
+        default_index = None
+    for r in rows:
+        r["default"] = r["index"] == default_index
+    return rows
+
+
 def labels(d) -> str:
     """What a name substring is matched against: device and platform names, 'pocl', the type."""
     words = [d.name, d.platform.name]
@@ -237,6 +253,12 @@ class Runtime:
             text = f.read()
             self._log_pos = f.tell()
         return text.strip()
+
+    def __enter__(self) -> "Runtime":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def close(self) -> None:
         if self._log_path and os.path.exists(self._log_path):

@@ -19,7 +19,8 @@ from pyclrender.device import all_devices, is_pocl
 from pyclrender.imageio import read_exr
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer
-from pyclrender.integrators.glossy_methods import MAX_EFFORT, REGISTRY
+from pyclrender.glossy.methods import REGISTRY
+from pyclrender.integrators.glossy_methods import MAX_EFFORT
 from pyclrender.scene import load_scene
 from pyclrender.scene.errors import SceneError
 

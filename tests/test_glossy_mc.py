@@ -23,7 +23,7 @@ from pyclrender.benchmarks.glossy_reference import glossy_reference
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer, glossy_mc
-from pyclrender.integrators.glossy_methods import get_method
+from pyclrender.glossy.methods import get_method
 from pyclrender.scene import materials as M
 from pyclrender.scene.builder import SceneBuilder
 from pyclrender.scene.camera import Camera

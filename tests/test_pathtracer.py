@@ -192,7 +192,7 @@ def test_environment_map_lighting_matches_quadrature(rt, tmp_path, rng):
     if rt.oclgrind:
         pytest.skip("statistics need many samples; too slow on Oclgrind")
     from pyclrender.imageio import read_envmap, write_hdr
-    from pyclrender.integrators.envmap_sampling import uv_to_direction
+    from pyclrender.imageio.latlong import uv_to_direction
 
     h, w = 16, 32
     env = rng.uniform(0.05, 0.5, (h, w, 3)).astype(np.float32)

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pyclrender.core.sh import sh_eval_numpy
-from pyclrender.integrators.envmap_sampling import direction_to_uv
+from pyclrender.imageio.latlong import direction_to_uv
 from pyclrender.prt.lighting import (constant_lighting, evaluate_lighting, lighting_to_envmap,
                                      parse_environment, project_envmap, rotate_lighting,
                                      rotation_about_y, sh_rotation_matrix, texel_directions)

@@ -13,7 +13,8 @@ from pyclrender.core.sh import sh_eval_numpy, sphere_quadrature
 from pyclrender.imageio import write_exr
 from pyclrender.prt.lighting import constant_lighting, lighting_to_envmap
 from pyclrender.prt.mesh import prt_mesh
-from pyclrender.prt.relight import camera_rays, glossy_exit_radiance, render_relit
+from pyclrender.prt.relight import glossy_exit_radiance, render_relit
+from pyclrender.scene.camera import camera_rays
 from pyclrender.prt.spec import TransferSpec
 from pyclrender.prt.storage import PRTData
 from pyclrender.prt.transfer import precompute_transfer

@@ -14,7 +14,7 @@ from pyclrender.cache.sdrc_ltree import (LTreeStore, chord_to_angle, nearest_dev
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer, glossy_mc, radiance_batch
-from pyclrender.integrators.glossy_methods import get_method
+from pyclrender.glossy.methods import get_method
 from pyclrender.scene import load_scene
 from pyclrender.scene import materials as M
 from pyclrender.scene.builder import SceneBuilder

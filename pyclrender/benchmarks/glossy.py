@@ -36,7 +36,9 @@ import numpy as np
 from ..imageio import atomic_path, write_exr
 from ..integrators.device_scene import DeviceScene
 from ..integrators.glossy import compute_gbuffer
-from ..integrators.glossy_methods import MAX_EFFORT, REGISTRY, get_method
+from ..glossy.compose import parameter_metadata, with_glossy
+from ..glossy.methods import REGISTRY, get_method
+from ..integrators.glossy_methods import MAX_EFFORT
 from ..scene import load_scene
 from .csvout import ensure_dir, write_csv
 from .glossy_charts import glossiest_window, plot_crops, plot_error_vs_time
@@ -268,7 +270,6 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
                            cache_dir=cache_dir, progress=say)
     G, B = ref.glossy, ref.beauty
     eps_g, eps_b = epsilon(G, mask), epsilon(B, mask)
-    shared = B - G   # the non-glossy part every method's beauty is built on
     write_exr(out / "reference.exr", {"glossy": G, "beauty": B, "pt_glossy": ref.pt_glossy},
               {"scene": scene.name, "rays_per_point": ref.rays_per_point, "spp": ref.spp})
     rows, mat_rows, runs, images, errors = [], [], [], {}, {}
@@ -277,7 +278,8 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
             res, effort, wall, attempts = _timed_run(objects[m], models[m], budget, dscene,
                                                      gbuf, seed)
             img = np.asarray(res.image, np.float32)
-            beauty = shared + img
+            # the reference's beauty with its glossy term swapped for the method's
+            beauty = with_glossy({"beauty": B}, G, img)["beauty"]
             row = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": wall,
                    "relmse_glossy": relmse(img, G, mask, eps_g), "rmse_glossy": rmse(img, G, mask),
                    "relmse_beauty": relmse(beauty, B, mask, eps_b), "rays": int(res.rays),
@@ -288,8 +290,7 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
             exr = out / f"{m}_{budget:g}.exr"
             meta = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": f"{wall:.4f}",
                     "effort": f"{effort:.6g}", "seed": seed, "device": rt.name,
-                    "parameters": json.dumps(res.parameters, sort_keys=True, default=str)}
-            meta.update({f"param.{k}": v for k, v in res.parameters.items()})
+                    **parameter_metadata(res.parameters)}
             write_exr(exr, {"glossy": img, "beauty": beauty}, meta)
             runs.append({"method": m, "budget_s": budget, "effort": effort, "time_s": wall,
                          "attempts": attempts,

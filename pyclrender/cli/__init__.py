@@ -9,6 +9,7 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
+from .. import __version__
 from ..device import DeviceChoiceError, KernelBuildError, NoOpenCLError
 from ..scene.errors import SceneError
 from . import bench, compress, devices, precompute, relight, render, selfcheck
@@ -30,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pyclrender",
         description="OpenCL toolkit for realistic rendering that exploits light-transport coherence.")
+    parser.add_argument("--version", action="version", version=f"pyclrender {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module in COMMANDS:

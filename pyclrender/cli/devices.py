@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 
-from ..device import all_devices, choose_device, describe
+from ..device import describe_all
 
 
 def register(sub, add_device_option) -> None:
@@ -17,15 +17,7 @@ def _mib(n: int) -> str:
 
 
 def run(args) -> int:
-    devices = all_devices()
-    rows = [describe(d, i) for i, d in enumerate(devices)]
-    try:
-        default = choose_device(None)
-        default_index = next(i for i, d in enumerate(devices) if d == default)
-    except Exception:  # only Oclgrind present, or PYOPENCL_CTX names nothing: no default
-        default_index = None
-    for r in rows:
-        r["default"] = r["index"] == default_index
+    rows = describe_all()
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0

@@ -10,8 +10,6 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..device import get_runtime
 
 
@@ -49,17 +47,6 @@ def _vector(text: str, what: str):
     return tuple(v)
 
 
-def default_camera(vertices: np.ndarray, fov: float, width: int, height: int, up):
-    """Looking at the bounding box's centre along -z, far enough to frame its sphere."""
-    from ..scene.camera import Camera
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
-    half = math.radians(fov) / 2.0 * min(1.0, width / height)
-    dist = 1.1 * radius / math.sin(half)
-    return Camera(tuple(centre + (0.0, 0.0, dist)), tuple(centre), up, fov, width, height)
-
-
 def run(args) -> int:
     from ..imageio import write_exr, write_png
     from ..prt.lighting import parse_environment, rotate_lighting, rotation_about_y
@@ -67,7 +54,7 @@ def run(args) -> int:
     from ..prt.relight import exit_radiance, render_relit
     from ..prt.compressed import CompressedFileError, load_compressed
     from ..prt.storage import TransferFileError, load_transfer
-    from ..scene.camera import Camera
+    from ..scene.camera import Camera, framing_camera
     from ..scene.errors import SceneError
     from . import UsageError
 
@@ -106,7 +93,7 @@ def run(args) -> int:
             camera = Camera(_vector(parts[0], "--camera eye"), _vector(parts[1], "--camera target"),
                             up, args.fov, args.width, args.height)
         else:
-            camera = default_camera(data.mesh.vertices, args.fov, args.width, args.height, up)
+            camera = framing_camera(data.mesh.vertices, args.fov, args.width, args.height, up)
     except SceneError as exc:
         raise UsageError(str(exc)) from None
     rt = get_runtime(args.device)

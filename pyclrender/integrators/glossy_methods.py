@@ -1,4 +1,4 @@
-"""The estimators of the glossy term behind one interface, for ``bench glossy`` and tests.
+"""The interface of a glossy-term estimator, and MC, the one that needs no cache.
 
 A method is an object with a ``name`` and ``estimate(dscene, gbuf, effort, seed) ->
 GlossyResult``. ``effort`` is the method's one quality parameter (> 0), and its run time grows
@@ -6,12 +6,11 @@ with it (about linearly), so the equal-time harness can calibrate an effort to a
 What else the method needs (SH order, record spacing, angular tolerance) it derives from the
 scene's BRDFs and the effort, and reports in ``GlossyResult.parameters``.
 
-Methods are registered by name with their module path and imported on first use, so a cache's
-code is loaded only when asked for.
+The registry of methods by name is :mod:`pyclrender.glossy.methods` (above this stage and
+``cache``, so that ``cache`` builds on this module and nothing here refers back to it).
 """
 from __future__ import annotations
 
-import importlib
 import math
 from typing import Protocol
 
@@ -46,24 +45,3 @@ class MonteCarlo:
     def estimate(self, dscene, gbuf, effort, seed=0) -> GlossyResult:
         n = max(1, int(round(check_effort(effort))))
         return glossy_mc(dscene, gbuf, n, seed=seed)
-
-
-# name -> "module:attribute" of a class whose instances are GlossyMethods.
-REGISTRY = {"mc": "pyclrender.integrators.glossy_methods:MonteCarlo",
-            "sdrc": "pyclrender.cache.sdrc:SDRC",
-            "shrc": "pyclrender.cache.shrc:SHRC"}
-
-
-def register_method(name: str, target: str) -> None:
-    if name in REGISTRY and REGISTRY[name] != target:
-        raise ValueError(f"glossy method {name!r} is already registered as {REGISTRY[name]}")
-    REGISTRY[name] = target
-
-
-def get_method(name: str, **options) -> GlossyMethod:
-    try:
-        target = REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown glossy method {name!r}; known: {', '.join(REGISTRY)}") from None
-    module, attr = target.split(":")
-    return getattr(importlib.import_module(module), attr)(**options)

@@ -16,6 +16,7 @@ import pyopencl as cl
 
 from ..core.rng import split_seed
 from ..device import Runtime
+from ..scene.camera import camera_vectors  # noqa: F401  (also this module's name for it)
 from .device_scene import DeviceScene
 
 LAYERS = ("beauty", "direct", "indirect", "glossy_indirect", "normal", "depth")
@@ -37,18 +38,6 @@ class RenderResult:
     @property
     def rays_per_second(self) -> float:
         return self.rays / self.seconds if self.seconds > 0 else 0.0
-
-
-def camera_vectors(camera) -> np.ndarray:
-    """eye, right, up, forward (4 floats each) with right/up scaled to the image plane."""
-    right, up, forward = camera.basis()
-    t = np.tan(np.radians(camera.fov) / 2)
-    cam = np.zeros((4, 4), np.float32)
-    cam[0, :3] = camera.eye
-    cam[1, :3] = right * t * camera.aspect
-    cam[2, :3] = up * t
-    cam[3, :3] = forward
-    return cam.reshape(-1)
 
 
 class PathTracer:

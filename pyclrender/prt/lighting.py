@@ -1,6 +1,6 @@
 """Distant lighting in SH: lat-long environment maps projected, constant environments, rotation.
 
-The map convention is the path tracer's (:mod:`pyclrender.integrators.envmap_sampling`, Mitsuba
+The map convention is the path tracer's (:mod:`pyclrender.imageio.latlong`, Mitsuba
 3's): texel (row, col) is the direction of ``uv_to_direction((col + 0.5) / W, (row + 0.5) / H)``,
 +y up, so PRT relighting and the path tracer see the same light. A lighting vector has shape
 (L**2, 3): SH coefficients (index l(l+1)+m, :mod:`pyclrender.core.sh`) of each RGB channel.
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.sh import sh_eval_numpy, sphere_quadrature
-from ..integrators.envmap_sampling import texel_solid_angles, uv_to_direction
+from ..imageio.latlong import texel_solid_angles, uv_to_direction
 
 
 def texel_directions(h: int, w: int) -> np.ndarray:

@@ -25,7 +25,7 @@ from ..core.brdf import phong_numpy, ward_numpy
 from ..core.frame import frame_numpy
 from ..core.sh import sh_eval_numpy, sphere_quadrature
 from ..device import Runtime
-from ..integrators.pathtracer import camera_vectors
+from ..scene.camera import camera_rays
 from .lighting import evaluate_lighting
 from .spec import parse_material
 
@@ -148,19 +148,6 @@ def exit_radiance(data, lighting: np.ndarray, eye=None) -> np.ndarray:
     spec = data.spec
     return glossy_exit_radiance(data.transfer, data.mesh.vertices, data.mesh.normals, eye,
                                 lighting, spec.material, spec.albedo, spec.specular)
-
-
-def camera_rays(camera) -> tuple:
-    """(origins, directions) of the camera's pixel-centre rays, (H*W, 3) float32, row-major."""
-    cam = camera_vectors(camera).reshape(4, 4)[:, :3].astype(np.float64)
-    eye, right, up, fwd = cam
-    w, h = camera.width, camera.height
-    sx = 2.0 * (np.arange(w) + 0.5) / w - 1.0
-    sy = 1.0 - 2.0 * (np.arange(h) + 0.5) / h
-    d = fwd + sx[None, :, None] * right + sy[:, None, None] * up
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    d = d.reshape(-1, 3).astype(np.float32)
-    return np.broadcast_to(eye.astype(np.float32), d.shape).copy(), d
 
 
 def render_relit(rt: Runtime, data, lighting: np.ndarray, camera, vertex_radiance=None) -> dict:

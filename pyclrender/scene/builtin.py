@@ -23,6 +23,16 @@ def list_builtin_scenes() -> list:
     return sorted(_BUILTIN)
 
 
+def describe_builtin_scene(name: str) -> str:
+    """The first line of the built-in scene's docstring, without its leading ``name``."""
+    if name not in _BUILTIN:
+        raise SceneError(f"unknown built-in scene {name!r} (one of {list_builtin_scenes()})")
+    doc = importlib.import_module(f"pyclrender.scenes.{_BUILTIN[name]}").__doc__ or ""
+    first = doc.strip().splitlines()[0] if doc.strip() else ""
+    prefix = f"``{name}``:"
+    return first[len(prefix):].strip() if first.startswith(prefix) else first
+
+
 def builtin_scene(name: str, **params) -> Scene:
     """Build the built-in scene ``name``; ``params`` go to its ``build`` function."""
     if name not in _BUILTIN:

@@ -1,6 +1,7 @@
 """Pinhole camera: look-at frame, vertical field of view, resolution."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,3 +58,39 @@ class Camera:
     def with_resolution(self, width: int, height: int) -> "Camera":
         """The same camera at another resolution (vertical fov kept)."""
         return Camera(self.eye, self.target, self.up, self.fov, width, height)
+
+
+def camera_vectors(camera) -> np.ndarray:
+    """eye, right, up, forward (4 floats each) with right/up scaled to the image plane."""
+    right, up, forward = camera.basis()
+    t = np.tan(np.radians(camera.fov) / 2)
+    cam = np.zeros((4, 4), np.float32)
+    cam[0, :3] = camera.eye
+    cam[1, :3] = right * t * camera.aspect
+    cam[2, :3] = up * t
+    cam[3, :3] = forward
+    return cam.reshape(-1)
+
+
+def camera_rays(camera) -> tuple:
+    """(origins, directions) of the camera's pixel-centre rays, (H*W, 3) float32, row-major."""
+    cam = camera_vectors(camera).reshape(4, 4)[:, :3].astype(np.float64)
+    eye, right, up, fwd = cam
+    w, h = camera.width, camera.height
+    sx = 2.0 * (np.arange(w) + 0.5) / w - 1.0
+    sy = 1.0 - 2.0 * (np.arange(h) + 0.5) / h
+    d = fwd + sx[None, :, None] * right + sy[:, None, None] * up
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d = d.reshape(-1, 3).astype(np.float32)
+    return np.broadcast_to(eye.astype(np.float32), d.shape).copy(), d
+
+
+def framing_camera(vertices: np.ndarray, fov: float = 40.0, width: int = 512, height: int = 512,
+                   up=(0.0, 1.0, 0.0)) -> Camera:
+    """Looking at the bounding box's centre along -z, far enough to frame its sphere."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    centre = (lo + hi) / 2.0
+    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
+    half = math.radians(fov) / 2.0 * min(1.0, width / height)
+    dist = 1.1 * radius / math.sin(half)
+    return Camera(tuple(centre + (0.0, 0.0, dist)), tuple(centre), up, fov, width, height)

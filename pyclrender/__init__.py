@@ -1,0 +1,36 @@
+"""pyclrender: glossy GI caching, PRT with LPCA compression, and relighting, on OpenCL.
+
+>>> import pyclrender
+>>> buffers = pyclrender.render("cornell-glossy", spp=4, integrator="mc", width=32)  # doctest: +SKIP
+
+``import pyclrender`` is cheap and needs no OpenCL platform: ``__version__`` (the installed
+package's metadata), the API's functions (:mod:`pyclrender.api`) and ``LPCA`` are looked up on
+first use.
+"""
+from __future__ import annotations
+
+_API = ("devices", "load_scene", "render", "precompute", "compress", "relight")
+__all__ = ["__version__", *_API, "LPCA", "Runtime"]
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        from importlib import metadata
+        try:
+            return metadata.version("pyclrender")
+        except metadata.PackageNotFoundError:  # a source tree that was never installed
+            return "0+unknown"
+    if name in _API:
+        from . import api
+        return getattr(api, name)
+    if name == "LPCA":
+        from .compression import LPCA
+        return LPCA
+    if name == "Runtime":
+        from .device import Runtime
+        return Runtime
+    raise AttributeError(f"module 'pyclrender' has no attribute {name!r}")
+
+
+def __dir__() -> list:
+    return sorted(set(globals()) | set(__all__))
