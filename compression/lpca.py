@@ -1,9 +1,10 @@
 """The LPCA estimator (Kambhatla and Leen 1997) with SortCluster classification and SortMeans++.
 
-scikit-learn's estimator contract, written out (scikit-learn is not a dependency): ``__init__``
-only stores its keyword arguments; ``fit`` validates them and the data and returns ``self``;
-fitted attributes end in ``_``; ``predict``, ``transform`` and ``score`` raise
-:class:`NotFittedError` before ``fit``; ``get_params``/``set_params`` make it clone-able.
+A scikit-learn estimator (``BaseEstimator`` with ``ClusterMixin`` and ``TransformerMixin``) that
+passes ``sklearn.utils.estimator_checks`` but for the departures it declares
+(:data:`EXPECTED_FAILED_CHECKS`): ``__init__`` only stores its keyword arguments; ``fit``
+validates them and the data and returns ``self``; fitted attributes end in ``_``; ``predict``,
+``transform`` and ``score`` raise scikit-learn's ``NotFittedError`` before ``fit``.
 """
 from __future__ import annotations
 
@@ -12,18 +13,23 @@ from typing import Optional
 
 import numpy as np
 
+from sklearn.base import BaseEstimator, ClusterMixin, TransformerMixin
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import check_is_fitted, validate_data
+
 from ..device import Runtime, get_runtime
 from .classify import STRATEGIES, classify_brute
 from .iterate import lpca_iterations
 from .objective import normalisers, normalised, objective_raw
 from .seeding import INITS, READINGS
 
-_PARAMS = ("n_clusters", "n_components", "init", "classify", "max_iter", "tol", "random_state",
-           "device", "sortmeans_reading")
+__all__ = ["LPCA", "NotFittedError", "check_array", "assign", "EXPECTED_FAILED_CHECKS"]
 
-
-class NotFittedError(ValueError, AttributeError):
-    """The estimator is used before ``fit`` (same bases as scikit-learn's)."""
+# scikit-learn's common checks that LPCA fails on purpose, name -> reason, for
+# ``parametrize_with_checks(..., expected_failed_checks=...)``. None today: every check of
+# scikit-learn 1.9 passes. (``inverse_transform(labels, coefficients)`` takes the compressed form
+# rather than transform's output alone; no common check calls it.)
+EXPECTED_FAILED_CHECKS: dict = {}
 
 
 def check_array(X, name: str = "X", n_features: Optional[int] = None) -> np.ndarray:
@@ -47,13 +53,21 @@ def check_array(X, name: str = "X", n_features: Optional[int] = None) -> np.ndar
     return np.ascontiguousarray(A)
 
 
-class LPCA:
+def assign(X: np.ndarray, means: np.ndarray, components: np.ndarray) -> np.ndarray:
+    """Index of the nearest affine subspace of every row of validated X (brute force; ties to the
+    lowest index): the labels of a fitted model, which ``fit`` assigns once more after the last
+    subspace update so that ``labels_`` equal ``predict`` on the training data."""
+    x_sq = np.einsum("ij,ij->i", X, X)
+    return classify_brute(X, x_sq, means, components)[0]
+
+
+class LPCA(ClusterMixin, TransformerMixin, BaseEstimator):
     """Local PCA: k affine subspaces of dimension n minimising the sum of squared distances.
 
     Parameters
     ----------
     n_clusters : int, default=8
-    n_components : int, default=4
+    n_components : int, default=1
         Dimension of each subspace; must be below n_features. Clusters with fewer than
         n_components + 1 vectors get fewer directions (``n_components_``); missing rows of
         ``components_`` are zero.
@@ -77,10 +91,13 @@ class LPCA:
     Attributes
     ----------
     labels_ : ndarray (N,)
+        The nearest subspace of the fitted model for every training row (a last assignment after
+        the last subspace update, as scikit-learn's KMeans does): ``predict(X) == labels_``.
     means_ : ndarray (k, D)
     components_ : ndarray (k, n, D), orthonormal rows then zero rows
     n_components_ : ndarray (k,), directions used per cluster
-    objective_history_ : list of float, phi_raw after every iteration (index 0: initial PCA)
+    objective_history_ : list of float, phi_raw after every iteration (index 0: initial PCA; the
+        last assignment adds one entry when it moves any label)
     objective_ : dict, final phi_raw, phi_energy (/ sum |x|^2), phi_var (/ sum |x - xbar|^2)
     n_iter_ : int, classification rounds run
     n_distances_computed_, n_distances_skipped_ : int, totals over all classifications
@@ -98,7 +115,7 @@ class LPCA:
     (3, 2, 12)
     """
 
-    def __init__(self, n_clusters: int = 8, n_components: int = 4, *, init: str = "sortmeans++",
+    def __init__(self, n_clusters: int = 8, n_components: int = 1, *, init: str = "sortmeans++",
                  classify: str = "sortcluster", max_iter: int = 100, tol: float = 1e-6,
                  random_state=None, device=None, sortmeans_reading: str = "R2"):
         self.n_clusters = n_clusters
@@ -110,21 +127,6 @@ class LPCA:
         self.random_state = random_state
         self.device = device
         self.sortmeans_reading = sortmeans_reading
-
-    # -- the parameter contract -------------------------------------------------------------
-    def get_params(self, deep: bool = True) -> dict:
-        return {p: getattr(self, p) for p in _PARAMS}
-
-    def set_params(self, **params) -> "LPCA":
-        for key, value in params.items():
-            if key not in _PARAMS:
-                raise ValueError(f"invalid parameter {key!r} for LPCA; valid: {list(_PARAMS)}")
-            setattr(self, key, value)
-        return self
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"LPCA({args})"
 
     def _check_params(self, n_samples: int, n_features: int) -> None:
         def integer(name, lo):
@@ -158,10 +160,21 @@ class LPCA:
             return get_runtime(self.device)
         raise ValueError(f"device={self.device!r}: expected None, a Runtime or a device spec")
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.non_deterministic = False      # random_state fixes every result
+        return tags
+
+    def _validate(self, X, reset: bool) -> np.ndarray:
+        """scikit-learn's input checks (2-D, numeric, not sparse or complex, n_features_in_),
+        then ours, which name the first NaN or infinity."""
+        X = validate_data(self, X, reset=reset, dtype=np.float64, ensure_all_finite=False)
+        return check_array(X)
+
     # -- fitting ------------------------------------------------------------------------------
     def fit(self, X, y=None) -> "LPCA":
         """Fit the subspaces to X of shape (n_samples, n_features); returns self."""
-        X = check_array(X)
+        X = self._validate(X, reset=True)
         self._check_params(*X.shape)
         rt = self._runtime() if self.classify == "sortcluster" else None
         rng = np.random.default_rng(self.random_state)
@@ -181,12 +194,17 @@ class LPCA:
             if state.iteration == 0 or state.n_changed:      # a no-change round repeats phi
                 history.append(state.phi_raw)
             stats_rows.append(row)
-        self.labels_ = state.labels
+        labels = assign(X, state.means, state.components)
+        phi = state.phi_raw
+        if np.any(labels != state.labels):    # the last subspace update moved some rows' nearest
+            phi = objective_raw(X, labels, state.means, state.components)
+            history.append(phi)
+        self.labels_ = labels
         self.means_ = state.means
         self.components_ = state.components
         self.n_components_ = state.n_components
         self.objective_history_ = history
-        self.objective_ = normalised(state.phi_raw, normalisers(X))
+        self.objective_ = normalised(phi, normalisers(X))
         self.n_iter_ = state.iteration
         self.converged_ = bool(state.converged)
         self.n_distances_computed_ = computed
@@ -194,7 +212,6 @@ class LPCA:
         total = computed + skipped
         self.skipped_fraction_ = skipped / total if total else 0.0
         self.iteration_stats_ = stats_rows
-        self.n_features_in_ = X.shape[1]
         return self
 
     def fit_predict(self, X, y=None) -> np.ndarray:
@@ -202,23 +219,24 @@ class LPCA:
 
     # -- using a fitted model -----------------------------------------------------------------
     def _check_fitted(self) -> None:
-        if not hasattr(self, "components_"):
-            raise NotFittedError("this LPCA instance is not fitted yet; call fit(X) first")
+        check_is_fitted(self, ("means_", "components_"))
 
     def predict(self, X) -> np.ndarray:
         """Index of the nearest subspace of every row (brute force; ties to the lowest index)."""
         self._check_fitted()
-        X = check_array(X, n_features=self.n_features_in_)
-        x_sq = np.einsum("ij,ij->i", X, X)
-        return classify_brute(X, x_sq, self.means_, self.components_)[0]
+        return assign(self._validate(X, reset=False), self.means_, self.components_)
 
-    def transform(self, X) -> tuple:
-        """(labels (N,), coefficients (N, n)): the compressed form of X."""
-        labels = self.predict(X)
-        X = np.asarray(X, dtype=np.float64)
-        R = X - self.means_[labels]
-        coefs = np.einsum("nld,nd->nl", self.components_[labels], R)
-        return labels, coefs
+    def transform(self, X) -> np.ndarray:
+        """Coefficients (N, n_components) of every row in its nearest subspace (zero beyond a
+        cluster's ``n_components_``); with ``predict(X)`` the compressed form of X, which
+        :meth:`inverse_transform` reconstructs."""
+        self._check_fitted()
+        X = self._validate(X, reset=False)
+        labels = assign(X, self.means_, self.components_)
+        return self._coefficients(X, labels)
+
+    def _coefficients(self, X: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        return np.einsum("nld,nd->nl", self.components_[labels], X - self.means_[labels])
 
     def inverse_transform(self, labels, coefficients) -> np.ndarray:
         """Vectors reconstructed from cluster ids and coefficients: mu_l + U_l^T c."""
@@ -236,6 +254,7 @@ class LPCA:
 
     def score(self, X, y=None) -> float:
         """Minus phi_raw of X under the fitted model (higher is better, as scikit-learn's)."""
-        labels = self.predict(X)
-        return -objective_raw(np.asarray(X, dtype=np.float64), labels, self.means_,
+        self._check_fitted()
+        X = self._validate(X, reset=False)
+        return -objective_raw(X, assign(X, self.means_, self.components_), self.means_,
                               self.components_)

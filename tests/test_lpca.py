@@ -83,7 +83,7 @@ def test_objective_falls_monotonically_and_recovers_the_structure():
 def test_transform_inverse_transform_and_score():
     X, _ = make_subspace_data(1000, 12, 3, 2, noise=0.01, random_state=5)
     model = LPCA(3, 2, random_state=1).fit(X)
-    labels, coefs = model.transform(X)
+    labels, coefs = model.predict(X), model.transform(X)
     np.testing.assert_array_equal(labels, model.labels_)
     X_hat = model.inverse_transform(labels, coefs)
     assert np.sum((X - X_hat) ** 2) == pytest.approx(model.objective_["phi_raw"], rel=1e-9)
@@ -101,7 +101,7 @@ def test_estimator_contract():
     clone = LPCA(**params)
     assert clone.get_params() == params
     assert clone.set_params(tol=0.5) is clone and clone.tol == 0.5
-    with pytest.raises(ValueError, match="invalid parameter"):
+    with pytest.raises(ValueError, match="(?i)invalid parameter"):
         clone.set_params(bogus=1)
     with pytest.raises(NotFittedError):
         model.predict(np.zeros((2, 5)))
@@ -149,8 +149,13 @@ def test_duplicate_vectors_and_empty_clusters():
     models = [LPCA(8, 2, classify=s, init="random", random_state=7).fit(X)
               for s in ("brute", "sortcluster")]
     np.testing.assert_array_equal(models[0].labels_, models[1].labels_)
+    last = list(lpca_iterations(X, 8, 2, "random", "brute", 100, 1e-6,
+                                np.random.default_rng(7), None))[-1]
+    assert np.bincount(last.labels, minlength=8).min() >= 1           # re-seeding: none empty
     for model in models:
-        assert np.bincount(model.labels_, minlength=8).min() >= 1     # none left empty
+        # the last assignment sends each copy to the lowest-index nearest subspace (ties), so
+        # clusters may end empty there, as in scikit-learn's KMeans; labels_ stay predict's
+        np.testing.assert_array_equal(model.predict(X), model.labels_)
         assert model.objective_["phi_raw"] < 1e-20                    # 5 points, 8 clusters
         assert np.all(np.isfinite(model.components_))
 

@@ -33,8 +33,8 @@ import numpy as np
 
 from ..compression.classify import STRATEGIES
 from ..compression.iterate import IterationState, lpca_iterations
-from ..compression.lpca import check_array
-from ..compression.objective import normalisers, normalised
+from ..compression.lpca import assign, check_array
+from ..compression.objective import normalisers, normalised, objective_raw
 from ..compression.seeding import INITS
 from ..device import Runtime
 from .mesh import PRTMesh, prt_mesh
@@ -204,7 +204,13 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
                 on_iteration(state, row)
             t_it = time.perf_counter()
     seconds = time.perf_counter() - t0
-    labels = state.labels
+    # the estimator's last assignment (LPCA.fit): labels are the final model's nearest subspaces
+    labels = assign(X, state.means, state.components)
+    phi = state.phi_raw
+    history = list(progress["history"])
+    if np.any(labels != state.labels):
+        phi = objective_raw(X, labels, state.means, state.components)
+        history.append(phi)
     coefs = np.einsum("vld,vd->vl", state.components[labels], X - state.means[labels])
     final = {"labels": labels.astype(np.int32), "means": state.means.astype(np.float32),
              "components": state.components.astype(np.float32),
@@ -219,8 +225,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
     meta.update({"source": data.meta, "source_path": str(data.path),
                  "transfer_shape": list(data.transfer.shape[1:]), "n_vertices": int(len(X)),
                  "dim": int(X.shape[1]), "iterations": int(state.iteration),
-                 "converged": bool(state.converged), "objective_history": progress["history"],
-                 "objective": normalised(state.phi_raw, normalisers(X)),
+                 "converged": bool(state.converged), "objective_history": history,
+                 "objective": normalised(phi, normalisers(X)),
                  "n_components_per_cluster": [int(u) for u in state.n_components],
                  "distances_computed": int(computed), "distances_skipped": int(skipped),
                  "iteration_rows": rows, "seconds_this_run": seconds,
