@@ -53,7 +53,10 @@ def read_exr(path: Union[str, os.PathLike]) -> tuple:
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no such EXR file: {path}")
-    f = OpenEXR.File(path, separate_channels=True)
+    try:
+        f = OpenEXR.File(path, separate_channels=True)
+    except Exception as exc:  # the binding raises RuntimeError and others for a damaged file
+        raise ValueError(f"{path}: not a readable OpenEXR file ({exc})") from None
     header = f.header()
     meta = {k[len(_PREFIX):]: v for k, v in header.items() if str(k).startswith(_PREFIX)}
     order = meta.pop("layers", "").split(",")

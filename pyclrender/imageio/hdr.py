@@ -16,6 +16,9 @@ import numpy as np
 from .atomic import atomic_path
 
 
+MAX_SIDE = 1 << 16   # a larger side is a corrupt header, not a map anyone has
+
+
 class HDRFormatError(ValueError):
     """The file is not a readable Radiance HDR image; the message names the file and the fault."""
 
@@ -41,7 +44,14 @@ def _header(data: bytes, path: str) -> tuple:
     if len(res) != 4 or res[0] != b"-Y" or res[2] != b"+X":
         raise HDRFormatError(f"{path}: resolution line {data[pos:end]!r} unsupported "
                              "(only the standard '-Y H +X W')")
-    return int(res[1]), int(res[3]), end + 1
+    try:
+        h, w = int(res[1]), int(res[3])
+    except ValueError:
+        h = w = 0
+    if not (1 <= h <= MAX_SIDE and 1 <= w <= MAX_SIDE):
+        raise HDRFormatError(f"{path}: resolution line {data[pos:end]!r}: sides must be integers "
+                             f"in [1, {MAX_SIDE}]")
+    return h, w, end + 1
 
 
 def _scanline_rle(data: bytes, pos: int, width: int, out: np.ndarray, path: str, row: int) -> int:
@@ -61,6 +71,8 @@ def _scanline_rle(data: bytes, pos: int, width: int, out: np.ndarray, path: str,
             else:
                 if count == 0 or x + count > width:
                     raise HDRFormatError(f"{path}: bad literal run in scanline {row}")
+                if pos + count > len(data):
+                    raise HDRFormatError(f"{path}: truncated at scanline {row}")
                 out[x:x + count, c] = np.frombuffer(data, np.uint8, count, pos)
                 pos += count
             x += count

@@ -106,7 +106,10 @@ class DeviceScene:
                 mean = float(np.mean(e.radiance)) * e.scale
                 rgb = np.asarray(e.radiance, np.float32) * e.scale
                 if e.filename is not None:
-                    texels = read_envmap(e.filename).astype(np.float32)
+                    try:
+                        texels = read_envmap(e.filename).astype(np.float32)
+                    except (ValueError, OSError) as exc:  # the readers name the file
+                        raise SceneError(f"environment map: {exc}") from None
                     marginal, conditional = sampling_tables(texels)
                     m = np.asarray(e.to_world, np.float64).reshape(4, 4)[:3, :3]
                     world_to_map = np.linalg.inv(m)

@@ -39,8 +39,8 @@ from ..compression.seeding import INITS
 from ..device import Runtime
 from .mesh import PRTMesh, prt_mesh
 from .spec import TransferSpec
-from .storage import (MESH_ARRAYS, PRTData, _replace_folder, _write_json, partial_path,
-                      read_folder_meta)
+from .storage import (MESH_ARRAYS, PRTData, TransferFileError, _replace_folder, _write_json,
+                      partial_path, read_folder_meta, read_npy, stored_mesh)
 
 FORMAT = "pyclrender-cpca"
 VERSION = 1
@@ -76,7 +76,13 @@ class CompressedData:
 def transfer_vectors(data: PRTData) -> np.ndarray:
     """The transfer as float64 rows (V, D): vectors as they are, matrices flattened row-major."""
     t = np.asarray(data.transfer, dtype=np.float64)
-    return check_array(t.reshape(len(t), -1), name=f"{data.path}/transfer.npy")
+    flat = t.reshape(len(t), -1)
+    bad = ~np.isfinite(flat).all(axis=1)
+    if bad.any():
+        v = int(np.argmax(bad))
+        raise TransferFileError(f"{data.path}/transfer.npy: the transfer of vertex {v} holds NaN "
+                                f"or Inf ({int(bad.sum()):,} of {len(flat):,} vertices do)")
+    return check_array(flat, name=f"{data.path}/transfer.npy")
 
 
 def source_digest(data: PRTData) -> str:
@@ -247,12 +253,8 @@ def load_compressed(path) -> CompressedData:
     path = Path(path)
     meta = read_folder_meta(path, CompressedFileError, ".cpca", FORMAT, VERSION)
     meta_path = path / "meta.json"
-    a = {}
-    for name in ("labels", "means", "components", "coefficients") + MESH_ARRAYS:
-        f = path / f"{name}.npy"
-        if not f.is_file():
-            raise CompressedFileError(f"{path}: {name}.npy is missing")
-        a[name] = np.load(f)
+    a = {name: read_npy(path / f"{name}.npy", CompressedFileError)
+         for name in ("labels", "means", "components", "coefficients") + MESH_ARRAYS}
     try:
         nv, k, n, d = (int(meta[key]) for key in ("n_vertices", "n_clusters", "n_components",
                                                    "dim"))
@@ -264,9 +266,14 @@ def load_compressed(path) -> CompressedData:
         if a[name].shape != shape:
             raise CompressedFileError(f"{path}/{name}.npy: shape {a[name].shape}, meta.json "
                                       f"says {shape}")
+    if not np.issubdtype(a["labels"].dtype, np.integer):
+        raise CompressedFileError(f"{path}/labels.npy: {a['labels'].dtype}, not integer ids")
+    for name in ("means", "components", "coefficients"):
+        if not np.isfinite(a[name]).all():
+            raise CompressedFileError(f"{path}/{name}.npy: holds NaN or Inf")
     if a["labels"].size and (a["labels"].min() < 0 or a["labels"].max() >= k):
         raise CompressedFileError(f"{path}/labels.npy: cluster ids outside 0..{k - 1}")
-    mesh = prt_mesh(a["vertices"], a["triangles"], a["normals"], meta["source"].get("source", ""))
+    mesh = stored_mesh(a, str(meta["source"].get("source", "")), path, CompressedFileError)
     if mesh.n_vertices != nv or mesh.digest() != mesh_hash:
         raise CompressedFileError(f"{path}: the stored mesh does not match meta.json's hash")
     return CompressedData(meta, a["labels"], a["means"], a["components"], a["coefficients"],

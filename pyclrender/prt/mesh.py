@@ -99,16 +99,12 @@ def prt_mesh(vertices, triangles, normals=None, source: str = "") -> PRTMesh:
 
 
 def load_prt_mesh(path) -> PRTMesh:
-    """Read a mesh file with trimesh (unprocessed, so vertex order is the file's) for PRT."""
-    import trimesh
+    """Read a mesh file for PRT by the scenes' loader (:func:`pyclrender.scene.meshes.
+    load_mesh_file`: trimesh, unprocessed, so vertex order is the file's); its normals are ours."""
+    from ..scene.meshes import load_mesh_file
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"mesh file {path} not found")
-    try:
-        mesh = trimesh.load(str(path), force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for a bad file
-        raise ValueError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"{path}: the file holds no triangles")
-    return prt_mesh(mesh.vertices, mesh.faces, source=str(path))
+    vertices, triangles, _ = load_mesh_file(path, face_normals=True)
+    return prt_mesh(vertices, triangles, source=str(path))

@@ -85,6 +85,8 @@ def read_folder_meta(path: Path, error: type, kind: str, fmt: str, version) -> d
         meta = json.loads(meta_path.read_text())
     except ValueError as exc:
         raise error(f"{meta_path}: not JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise error(f"{meta_path}: not a JSON object")
     if meta.get("format") != fmt or meta.get("version") != version:
         raise error(f"{meta_path}: format {meta.get('format')!r} version "
                     f"{meta.get('version')!r}, expected {fmt!r} {version}")
@@ -176,6 +178,25 @@ def _replace_folder(src: Path, dst: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def read_npy(path: Path, error: type, mmap: bool = False) -> np.ndarray:
+    """One ``.npy`` array of an output folder; ``error`` names the file when it is missing,
+    truncated or not an array (no pickles: ``allow_pickle`` stays off)."""
+    if not path.is_file():
+        raise error(f"{path.parent}: {path.name} is missing")
+    try:
+        return np.load(path, mmap_mode="r" if mmap else None)
+    except Exception as exc:  # numpy raises many types for a damaged header or body
+        raise error(f"{path}: not a readable .npy array ({type(exc).__name__}: {exc})") from None
+
+
+def stored_mesh(arrays: dict, source: str, where: Path, error: type) -> PRTMesh:
+    """The mesh kept in an output folder, or ``error`` naming the folder."""
+    try:
+        return prt_mesh(arrays["vertices"], arrays["triangles"], arrays["normals"], source)
+    except ValueError as exc:
+        raise error(f"{where}: stored mesh: {exc}") from None
+
+
 def load_transfer(path, mesh: Optional[PRTMesh] = None, mmap: bool = True) -> PRTData:
     """Open a ``NAME.prt`` folder, checking meta, shapes and the mesh hash.
 
@@ -195,19 +216,15 @@ def load_transfer(path, mesh: Optional[PRTMesh] = None, mmap: bool = True) -> PR
         nv = int(meta["n_vertices"])
     except (KeyError, TypeError, ValueError) as exc:
         raise TransferFileError(f"{meta_path}: bad spec or counts ({exc})") from None
-    arrays = {}
-    for name in ("transfer",) + MESH_ARRAYS:
-        f = path / f"{name}.npy"
-        if not f.is_file():
-            raise TransferFileError(f"{path}: {name}.npy is missing")
-        arrays[name] = np.load(f, mmap_mode="r" if (mmap and name == "transfer") else None)
+    arrays = {name: read_npy(path / f"{name}.npy", TransferFileError,
+                             mmap=mmap and name == "transfer")
+              for name in ("transfer",) + MESH_ARRAYS}
     want = array_shapes(spec, nv)["transfer"]
     t = arrays["transfer"]
     if t.shape != want or t.dtype != np.float32:
         raise TransferFileError(f"{path}/transfer.npy: {t.shape} {t.dtype}, meta.json says "
                                 f"{want} float32")
-    stored = prt_mesh(arrays["vertices"], arrays["triangles"], arrays["normals"],
-                      meta.get("source", ""))
+    stored = stored_mesh(arrays, str(meta.get("source", "")), path, TransferFileError)
     if stored.n_vertices != nv or stored.digest() != meta["mesh_hash"]:
         raise TransferFileError(f"{path}: the stored mesh does not match meta.json's hash")
     if mesh is not None and mesh.digest() != meta["mesh_hash"]:

@@ -210,6 +210,8 @@ def load_toml_scene(path) -> Scene:
             doc = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     return scene_from_dict(doc, str(path), path.resolve().parent)
 
 

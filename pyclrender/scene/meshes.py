@@ -32,12 +32,19 @@ def load_mesh_file(path, face_normals: bool = False) -> tuple:
         raise SceneError(f"{path}: filename: unsupported mesh format {ext!r} (one of {FORMATS})")
     try:
         mesh = trimesh.load(str(path), force="mesh", process=False)
+    except ImportError:
+        # trimesh reaches for an optional decoder (charset_normalizer) when a text format is not
+        # UTF-8: that is a broken file, not a missing dependency of ours
+        raise SceneError(f"{path}: unreadable mesh (not valid {ext.upper()} text)") from None
     except Exception as exc:  # trimesh raises many types for a bad file
-        raise SceneError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from exc
+        raise SceneError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise SceneError(f"{path}: triangles: the file holds no triangles")
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     triangles = np.asarray(mesh.faces, dtype=np.int64)
+    if triangles.min() < 0 or triangles.max() >= len(vertices):
+        raise SceneError(f"{path}: triangles: vertex indices outside 0..{len(vertices) - 1} "
+                         f"(up to {int(triangles.max())})")
     normals: Optional[np.ndarray] = None
     if not face_normals and np.all(np.isfinite(vertices)):
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -354,5 +354,8 @@ def load_mitsuba_scene(path, **params) -> Scene:
     path = Path(path)
     if not path.is_file():
         raise SceneError(f"{path}: scene file not found")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     return load_mitsuba_string(text, str(path), path.resolve().parent, **params)
