@@ -9,7 +9,7 @@ first use.
 """
 from __future__ import annotations
 
-_API = ("devices", "load_scene", "render", "precompute", "compress", "relight")
+_API = ("devices", "runtime", "load_scene", "render", "precompute", "compress", "relight")
 __all__ = ["__version__", *_API, "LPCA", "Runtime"]
 
 

@@ -37,6 +37,14 @@ def _runtime(device) -> Iterator:
         rt.close()
 
 
+def runtime(device=None):
+    """An open :class:`~pyclrender.device.Runtime` for ``device`` (None, an index or a name
+    substring, as ``--device``); use it in a ``with`` block and hand it to the other functions."""
+    from .device import get_runtime
+
+    return get_runtime(device)
+
+
 def devices() -> list:
     """Every OpenCL device as a dict (platform, name, type, compute units, memory, fp64, version,
     ``index`` for ``device=``, and ``default``); NoOpenCLError when there is no platform."""

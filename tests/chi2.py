@@ -9,11 +9,12 @@ number of tests. Reusable for any sampler: give it directions and a pdf function
 
     grid = SphereGrid(theta_edges=warped_theta_edges(51, warp=3), axis=lobe_axis)
     result = chi2_test(dirs, lambda w: pdf_fn(w), grid, n_tests=12)
-    assert result.ok, result.message
+    assert result.ok, result.report(tmp_path)   # saves the counts when it fails
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
@@ -179,6 +180,21 @@ class Chi2Result:
     message: str
     observed: np.ndarray
     expected: np.ndarray
+
+    def report(self, folder, name: str = "chi2") -> str:
+        """The message, after saving the observed and expected counts per cell (the histograms
+        Mitsuba dumps on failure) to ``folder/NAME.npz`` and ``folder/NAME.csv``; use it as the
+        assert message, which Python builds only when the assertion fails."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        np.savez(folder / f"{name}.npz", observed=self.observed, expected=self.expected)
+        rows, cols = np.indices(np.shape(self.observed))
+        table = np.column_stack([rows.ravel(), cols.ravel(), np.ravel(self.observed),
+                                 np.ravel(self.expected)])
+        np.savetxt(folder / f"{name}.csv", table, fmt=["%d", "%d", "%d", "%.6g"], delimiter=",",
+                   header="row,col,observed,expected", comments="")
+        return f"{self.message}
+observed and expected counts: {folder / name}.npz and .csv"
 
 
 def _worst_cells(grid: SphereGrid, observed, expected, k: int = 5) -> str:

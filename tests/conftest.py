@@ -3,7 +3,9 @@
 ``PYCLRENDER_TEST_DEVICES`` narrows the set (comma-separated substrings of what ``--device``
 matches: device or platform name, ``pocl``, the type, e.g. ``pocl`` or ``oclgrind``).
 On Oclgrind any diagnostic it logs during a test (invalid access, data race, uninitialised value)
-fails that test at teardown.
+fails that test at teardown. pytest's header names the devices and the seed of the randomised
+tests (``PYCLRENDER_TEST_SEED``, default 42). ``-m "not slow"`` is the fast lane: it leaves out
+the tests marked ``slow`` (whole-pipeline runs and long statistics).
 """
 import os
 
@@ -13,6 +15,22 @@ import pytest
 from pyclrender.device import NoOpenCLError, Runtime, all_devices, is_oclgrind, is_pocl, labels
 
 _RUNTIMES = {}
+SEED = int(os.environ.get("PYCLRENDER_TEST_SEED", "42"))
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a long test left out of the fast lane "
+                                       '(pytest -m "not slow")')
+
+
+def pytest_report_header(config):
+    devices = present_devices()
+    names = ", ".join(f"{device_id(d)} = {d.name.strip()} ({d.platform.name.strip()})"
+                      for d in devices) or 'none found (pip install "pyclrender[pocl]")'
+    narrowed = os.environ.get("PYCLRENDER_TEST_DEVICES")
+    return [f"pyclrender devices: {names}" + (f" [PYCLRENDER_TEST_DEVICES={narrowed}]"
+                                              if narrowed else ""),
+            f"pyclrender seed: {SEED} (PYCLRENDER_TEST_SEED)"]
 
 
 def present_devices():
@@ -63,4 +81,4 @@ def rt(request):
 @pytest.fixture
 def rng():
     """A seeded numpy generator; PYCLRENDER_TEST_SEED sweeps seeds."""
-    return np.random.default_rng(int(os.environ.get("PYCLRENDER_TEST_SEED", "42")))
+    return np.random.default_rng(SEED)

@@ -173,7 +173,7 @@ def test_kernel_empty_batch_is_noop(rt):
 
 
 @pytest.mark.parametrize("case", DEVICE_CASES, ids=case_ids(DEVICE_CASES))
-def test_chi2_of_kernel_samples(rt, rng, case):
+def test_chi2_of_kernel_samples(rt, rng, case, tmp_path):
     if rt.oclgrind:
         pytest.skip("2e5 samples are too many for the simulator; its output is checked "
                     "against numpy above")
@@ -181,7 +181,7 @@ def test_chi2_of_kernel_samples(rt, rng, case):
     wo = None if case.wo is None else case.wo.astype(np.float32)
     dirs, _ = sample_device(rt, case.kind, u, wo, case.param)
     result = chi2_test(dirs, case.pdf, case.grid, n_tests=N_CHI2_TESTS)
-    assert result.ok, result.message
+    assert result.ok, result.report(tmp_path)
 
 
 # ---- the harness itself -----------------------------------------------------------------------
@@ -218,19 +218,27 @@ def test_harness_pooled_chi2_agrees_with_scipy_and_pools_small_cells():
 # ---- statistics of the numpy references ----------------------------------------------------------
 
 @pytest.mark.parametrize("case", CASES, ids=case_ids(CASES))
-def test_chi2_goodness_of_fit(rng, case):
+def test_chi2_goodness_of_fit(rng, case, tmp_path):
     dirs, _ = case.sample(rng.random((N_SAMPLES, 2)))
     result = chi2_test(dirs, case.pdf, case.grid, n_tests=N_CHI2_TESTS)
-    assert result.ok, result.message
+    assert result.ok, result.report(tmp_path)
 
 
-def test_chi2_rejects_a_wrong_pdf(rng):
-    """The harness can fail: Phong n = 10 samples judged against the n = 12 pdf."""
+def test_chi2_rejects_a_wrong_pdf(rng, tmp_path):
+    """The harness can fail: Phong n = 10 samples judged against the n = 12 pdf; a failure
+    leaves its observed and expected counts in files."""
     dirs, _ = sample_numpy("phong", rng.random((N_SAMPLES, 2)), NORMAL, 10.0)
     grid = SphereGrid(warped_theta_edges(51, 2.0), axis=reflect_local_numpy(NORMAL))
     result = chi2_test(dirs, lambda w: pdf_numpy("phong", w, NORMAL, 12.0), grid,
                        n_tests=N_CHI2_TESTS)
     assert not result.ok and result.p_value < 1e-6, result.message
+    message = result.report(tmp_path, "phong")
+    saved = np.load(tmp_path / "phong.npz")
+    np.testing.assert_array_equal(saved["observed"], grid.histogram(dirs))
+    np.testing.assert_array_equal(saved["expected"], result.expected)
+    assert saved["observed"].sum() == N_SAMPLES and str(tmp_path / "phong") in message
+    table = np.loadtxt(tmp_path / "phong.csv", delimiter=",", skiprows=1)
+    assert table.shape == (saved["observed"].size, 4) and table[:, 2].sum() == N_SAMPLES
 
 
 def test_chi2_rejects_samples_where_the_pdf_is_zero(rng):
