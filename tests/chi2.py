@@ -193,8 +193,7 @@ class Chi2Result:
                                  np.ravel(self.expected)])
         np.savetxt(folder / f"{name}.csv", table, fmt=["%d", "%d", "%d", "%.6g"], delimiter=",",
                    header="row,col,observed,expected", comments="")
-        return f"{self.message}
-observed and expected counts: {folder / name}.npz and .csv"
+        return f"{self.message}\nobserved and expected counts: {folder / name}.npz and .csv"
 
 
 def _worst_cells(grid: SphereGrid, observed, expected, k: int = 5) -> str:
