@@ -37,7 +37,7 @@ from ..compression.lpca import assign, check_array
 from ..compression.objective import normalisers, normalised, objective_raw
 from ..compression.seeding import INITS
 from ..device import Runtime
-from .mesh import PRTMesh, prt_mesh
+from .mesh import PRTMesh
 from .spec import TransferSpec
 from .storage import (MESH_ARRAYS, PRTData, TransferFileError, _replace_folder, _write_json,
                       partial_path, read_folder_meta, read_npy, stored_mesh)
