@@ -42,6 +42,7 @@ def _read_csv(path):
         return header, [dict(zip(header, row)) for row in r]
 
 
+@pytest.mark.slow
 def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     a = _tiny(rt)
     messages = []
@@ -107,6 +108,7 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     assert again["cache"] == summary["reference"]["cache"]
 
 
+@pytest.mark.slow
 def test_reference_cache_is_reused_extended_and_invalidated(rt, tmp_path, monkeypatch):
     size, (r1, s1), (r2, s2) = ((8, (2, 1), (4, 2)) if rt.oclgrind else (12, (16, 2), (48, 6)))
     scene = load_scene("gloss-ladder").with_resolution(size, size // 2)

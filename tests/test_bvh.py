@@ -140,6 +140,7 @@ def test_triangle_soup_checks_indices():
         triangle_soup(np.zeros((3, 3)), np.array([[0, 1, 3]]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["horse.ply", "stanford-bunny.obj"])
 def test_scanned_mesh_builds_in_seconds(name):
     path = MESHES / name

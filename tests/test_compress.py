@@ -129,6 +129,7 @@ def test_interrupted_in_process_resumes_bit_identical(prts, tmp_path):
     assert a["objective_history"] == b["objective_history"]
 
 
+@pytest.mark.slow
 def test_killed_subprocess_resumes_bit_identical(pocl, tmp_path):
     """SIGKILL after the first checkpoints, then the same command again: the same bytes."""
     rng = np.random.default_rng(0)

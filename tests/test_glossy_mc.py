@@ -72,6 +72,7 @@ LOBES = [  # (floor with a diffuse base, its lobe alone)
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("floor,lobe", LOBES, ids=[f.name for f, _ in LOBES])
 def test_mc_furnace_one_bounce_gives_lobe_albedo_times_rho_le(rt, floor, lobe):
     if rt.oclgrind and floor.name != "phong-30":
@@ -109,6 +110,7 @@ def test_mc_furnace_all_bounces_stays_within_the_albedo_bounds(rt):
     assert ratio.mean() > 0.5 * (lo + hi)  # the floor is 1/6 of the box: near the upper end
 
 
+@pytest.mark.slow
 def test_mc_error_falls_like_one_over_effort(rt, tmp_path):
     """MSE of an unbiased estimator is variance / effort: relMSE * effort stays put along the
     ladder (each rung its own seed), and the log-log slope is -1 within noise."""

@@ -1,11 +1,13 @@
 """bench_prt: one row a (mesh, type, order) with the issue's columns and honest ray counts."""
 import numpy as np
+import pytest
 import trimesh
 
 from pyclrender.benchmarks.prt import COLUMNS, bench_prt
 from pyclrender.prt.mesh import prt_mesh
 
 
+@pytest.mark.slow
 def test_bench_rows_have_the_columns_and_count_traced_rays(rt):
     s = trimesh.creation.icosphere(0 if rt.oclgrind else 2)
     v = np.asarray(s.vertices)

@@ -42,6 +42,7 @@ def sun_and_sky_lighting():
     return sh_eval_numpy(q, 7).T @ (f(q) * w[:, None])
 
 
+@pytest.mark.slow
 def test_shadowed_prt_converges_to_path_traced_direct_light(rt, tmp_path):
     if rt.oclgrind:
         pytest.skip("the path-traced reference takes minutes on Oclgrind; the transfer kernels "
@@ -79,6 +80,7 @@ def test_shadowed_prt_converges_to_path_traced_direct_light(rt, tmp_path):
     assert abs(biases[2]) > 0.03
 
 
+@pytest.mark.slow
 def test_convex_furnace_relights_to_albedo(rt):
     s = trimesh.creation.icosphere(1 if rt.oclgrind else 2)
     v = np.asarray(s.vertices)

@@ -30,6 +30,7 @@ def scene(subdiv=0):
 SPEC = TransferSpec(kind="glossy", material="ward:0.1", order=2, samples=16, bounces=1, seed=4)
 
 
+@pytest.mark.slow
 def test_round_trip_keeps_meta_and_bits(rt, tmp_path):
     mesh = prt_mesh(scene().vertices, scene().faces, source="scene")
     path = precompute_to_folder(rt, mesh, SPEC, tmp_path / "s.prt", batch_vertices=7)
@@ -76,6 +77,7 @@ class Stop(Exception):
     pass
 
 
+@pytest.mark.slow
 def test_resume_after_interruption_is_bit_identical(rt, tmp_path):
     m = scene()
     mesh = prt_mesh(m.vertices, m.faces)
@@ -124,6 +126,7 @@ def wait_for_batches(proc, progress: Path, name: str, at_least: int, timeout: fl
     pytest.fail(f"no progress in {timeout} s")
 
 
+@pytest.mark.slow
 def test_killed_subprocess_resumes_bit_identical(tmp_path):
     """SIGINT (Ctrl-C) in the first pass, SIGKILL in the second, then a run to the end: the
     bytes equal an uninterrupted run's."""

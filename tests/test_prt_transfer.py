@@ -67,6 +67,7 @@ def test_diffuse_direct_matches_numpy_and_embree(rt, shadowed):
     assert rel_err(got, want) < 1e-5
 
 
+@pytest.mark.slow
 def test_diffuse_bounces_match_numpy_and_embree(rt):
     mesh = sphere_over_plane(0 if rt.oclgrind else 1)
     spec = TransferSpec(order=2, samples=32 if rt.oclgrind else 256, bounces=2, seed=3)
@@ -96,6 +97,7 @@ def test_glossy_matrices_match_numpy_and_embree(rt, material, bounces):
     assert rel_err(got, want) < 1e-5
 
 
+@pytest.mark.slow
 def test_independent_of_batch_and_work_group_size(rt):
     mesh = sphere_over_plane(0)
     spec = TransferSpec(kind="glossy", material="phong:10", order=2, samples=16, bounces=1)
@@ -137,6 +139,7 @@ def test_unshadowed_sphere_relights_to_analytic_irradiance(rt, rng):
     assert rel_err(got, want) < (0.06 if rt.oclgrind else 5e-3)
 
 
+@pytest.mark.slow
 def test_convex_object_under_white_light_has_exit_radiance_albedo(rt):
     mesh = unit_sphere(0 if rt.oclgrind else 2)
     for shadowed in (False, True):
@@ -147,6 +150,7 @@ def test_convex_object_under_white_light_has_exit_radiance_albedo(rt):
         assert np.allclose(radiance, 0.6, rtol=0.03 if rt.oclgrind else 0.005)
 
 
+@pytest.mark.slow
 def test_interreflection_stays_below_albedo_bound(rt):
     """Under a white furnace no vertex can leave more than albedo; bounces add, never exceed."""
     mesh = sphere_over_plane(0 if rt.oclgrind else 1)

@@ -306,6 +306,7 @@ def test_caching_near_corners_leaks_no_more_than_the_stated_bound(rt, method):
     assert np.all(got.max(1) > 0)
 
 
+@pytest.mark.slow
 def test_sdrc_is_deterministic_on_every_device(rt):
     size = (8, 4) if rt.oclgrind else (24, 12)
     scene = load_scene("gloss-ladder").with_resolution(*size)

@@ -87,6 +87,7 @@ def test_hemisphere_directions_are_stratified_and_above(rng):
                               np.full(8, 8))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("material", [M.phong("phong-10", 1.0, 10), M.ward("ward-0.3", 0.8, 0.3)],
                          ids=lambda m: m.name)
 def test_furnace_through_shrc(rt, material):
@@ -198,6 +199,7 @@ def test_shrc_converges_along_the_effort_ladder(rt):
         assert e[1] < 0.8 * e[0] and e[2] < 0.8 * e[1], errs
 
 
+@pytest.mark.slow
 def test_shrc_is_deterministic_on_every_device(rt):
     size = (8, 4) if rt.oclgrind else (24, 12)
     scene = load_scene("gloss-ladder").with_resolution(*size)
