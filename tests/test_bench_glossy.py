@@ -182,6 +182,7 @@ def test_unregistered_methods_are_skipped_and_unknown_ones_refused(tmp_path, mon
         split_methods(["sdrc"])
 
 
+@pytest.mark.slow
 def test_harness_reports_an_unregistered_method_as_skipped(rt, tmp_path, monkeypatch):
     if rt.oclgrind:
         pytest.skip("the harness on Oclgrind is covered above; this is bookkeeping")

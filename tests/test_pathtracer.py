@@ -159,6 +159,7 @@ def test_buffers_add_up_and_are_finite(rt):
     assert res.rays >= size * size * res.spp
 
 
+@pytest.mark.slow
 def test_error_falls_like_one_over_sqrt_spp(rt):
     if rt.oclgrind:
         pytest.skip("statistics need many samples; too slow on Oclgrind")
