@@ -37,10 +37,11 @@ from ..compression.lpca import assign, check_array
 from ..compression.objective import normalisers, normalised, objective_raw
 from ..compression.seeding import INITS
 from ..device import Runtime
+from ..imageio.atomic import replace_folder, write_json
 from .mesh import PRTMesh
 from .spec import TransferSpec
-from .storage import (MESH_ARRAYS, PRTData, TransferFileError, _replace_folder, _write_json,
-                      partial_path, read_folder_meta, read_npy, stored_mesh)
+from .storage import (MESH_ARRAYS, PRTData, TransferFileError, partial_path, read_folder_meta,
+                      read_npy, stored_mesh)
 
 FORMAT = "pyclrender-cpca"
 VERSION = 1
@@ -123,7 +124,7 @@ def _save_state(folder: Path, state: IterationState) -> None:
             np.save(f, getattr(state, name))
             f.flush()
             os.fsync(f.fileno())
-    _write_json(folder / "state.json", {"iteration": state.iteration, "phi_raw": state.phi_raw,
+    write_json(folder / "state.json", {"iteration": state.iteration, "phi_raw": state.phi_raw,
                                         "converged": state.converged})
 
 
@@ -149,7 +150,7 @@ def _resume(work: Path, job: dict, log) -> tuple:
             log(f"discarding {work}: no complete checkpoint")
         shutil.rmtree(work)
     work.mkdir()
-    _write_json(work / "job.json", job)
+    write_json(work / "job.json", job)
     return None, None
 
 
@@ -203,7 +204,7 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
             _save_state(work / name, state)
             old = progress.get("folder")
             progress["folder"] = name
-            _write_json(work / "progress.json", progress)
+            write_json(work / "progress.json", progress)
             if old and old != name:
                 shutil.rmtree(work / old, ignore_errors=True)
             if on_iteration is not None:
@@ -238,13 +239,13 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
                  "iteration_rows": rows, "seconds_this_run": seconds,
                  "device": rt.name if rt is not None else "numpy",
                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
-    _write_json(work / "meta.json", meta)
+    write_json(work / "meta.json", meta)
     for p in list(work.iterdir()):
         if p.is_dir():
             shutil.rmtree(p)
     (work / "progress.json").unlink()
     (work / "job.json").unlink()
-    _replace_folder(work, out)
+    replace_folder(work, out)
     return out
 
 

@@ -17,7 +17,6 @@ When all passes are done the folder gets its meta.json and is renamed to ``NAME.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ import numpy as np
 from numpy.lib.format import open_memmap
 
 from ..device import Runtime
+from ..imageio.atomic import replace_folder, write_json
 from .mesh import PRTMesh, prt_mesh
 from .spec import TransferSpec
 from .transfer import TransferRunner, array_shapes, check_budget
@@ -53,15 +53,6 @@ class PRTData:
     @property
     def spec(self) -> TransferSpec:
         return TransferSpec.from_meta(self.meta["spec"])
-
-
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.part")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def _job(mesh: PRTMesh, spec: TransferSpec) -> dict:
@@ -128,8 +119,8 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
         work.mkdir()
         for name, shape in shapes.items():
             open_memmap(work / f"{name}.npy", mode="w+", dtype=np.float32, shape=shape).flush()
-        _write_json(work / "progress.json", {})
-        _write_json(work / "job.json", job)
+        write_json(work / "progress.json", {})
+        write_json(work / "job.json", job)
     arrays = {name: open_memmap(work / f"{name}.npy", mode="r+") for name in shapes}
     for name, a in arrays.items():
         if a.shape != shapes[name] or a.dtype != np.float32:
@@ -139,7 +130,7 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
     def checkpoint(name: str, n_done: int) -> None:
         arrays[name].flush()  # rows reach the file before progress says they exist
         done[name] = n_done
-        _write_json(work / "progress.json", done)
+        write_json(work / "progress.json", done)
 
     t0 = time.perf_counter()
     runner = TransferRunner(rt, mesh, spec, batch_vertices)
@@ -162,20 +153,9 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
     (work / "progress.json").unlink()
     (work / "job.json").unlink()
-    _write_json(work / "meta.json", meta)
-    _replace_folder(work, out)
+    write_json(work / "meta.json", meta)
+    replace_folder(work, out)
     return out
-
-
-def _replace_folder(src: Path, dst: Path) -> None:
-    """Rename ``src`` to ``dst``; an existing ``dst`` is moved aside first and then removed."""
-    old = None
-    if dst.exists():
-        old = dst.with_name(f".{dst.name}.old.{os.getpid()}")
-        os.replace(dst, old)
-    os.replace(src, dst)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def read_npy(path: Path, error: type, mmap: bool = False) -> np.ndarray:
