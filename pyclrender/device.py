@@ -254,6 +254,11 @@ class Runtime:
             self._log_pos = f.tell()
         return text.strip()
 
+    def __deepcopy__(self, memo) -> "Runtime":
+        # a handle on a device and its built programs: copies share it (scikit-learn's clone
+        # deep-copies an estimator's parameters, LPCA(device=rt) among them)
+        return self
+
     def __enter__(self) -> "Runtime":
         return self
 

@@ -47,3 +47,12 @@ def test_transform_is_the_coefficients_in_the_assigned_subspace():
     assert np.sum((X - X_hat) ** 2) == pytest.approx(model.objective_["phi_raw"], rel=1e-9)
     again = clone(model).fit(X)
     np.testing.assert_array_equal(again.labels_, model.labels_)
+
+
+def test_clone_shares_the_device_runtime(rt):
+    model = LPCA(3, 1, device=rt)
+    assert clone(model).device is rt
+    X, _ = make_subspace_data(60 if rt.oclgrind else 300, 6, 3, 1, random_state=2)
+    a, b = clone(model).set_params(random_state=0).fit(X), LPCA(3, 1, random_state=0).fit(X)
+    np.testing.assert_array_equal(a.labels_, b.labels_)   # on the device as in numpy
+
