@@ -19,7 +19,8 @@ from pyclrender.device import all_devices, is_pocl
 from pyclrender.imageio import read_exr
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer
-from pyclrender.integrators.glossy_methods import MAX_EFFORT, REGISTRY
+from pyclrender.glossy.methods import REGISTRY
+from pyclrender.integrators.glossy_methods import MAX_EFFORT
 from pyclrender.scene import load_scene
 from pyclrender.scene.errors import SceneError
 
@@ -41,6 +42,7 @@ def _read_csv(path):
         return header, [dict(zip(header, row)) for row in r]
 
 
+@pytest.mark.slow
 def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     a = _tiny(rt)
     messages = []
@@ -106,6 +108,7 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     assert again["cache"] == summary["reference"]["cache"]
 
 
+@pytest.mark.slow
 def test_reference_cache_is_reused_extended_and_invalidated(rt, tmp_path, monkeypatch):
     size, (r1, s1), (r2, s2) = ((8, (2, 1), (4, 2)) if rt.oclgrind else (12, (16, 2), (48, 6)))
     scene = load_scene("gloss-ladder").with_resolution(size, size // 2)
@@ -179,6 +182,7 @@ def test_unregistered_methods_are_skipped_and_unknown_ones_refused(tmp_path, mon
         split_methods(["sdrc"])
 
 
+@pytest.mark.slow
 def test_harness_reports_an_unregistered_method_as_skipped(rt, tmp_path, monkeypatch):
     if rt.oclgrind:
         pytest.skip("the harness on Oclgrind is covered above; this is bookkeeping")

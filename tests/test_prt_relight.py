@@ -13,7 +13,8 @@ from pyclrender.core.sh import sh_eval_numpy, sphere_quadrature
 from pyclrender.imageio import write_exr
 from pyclrender.prt.lighting import constant_lighting, lighting_to_envmap
 from pyclrender.prt.mesh import prt_mesh
-from pyclrender.prt.relight import camera_rays, glossy_exit_radiance, render_relit
+from pyclrender.prt.relight import glossy_exit_radiance, render_relit
+from pyclrender.scene.camera import camera_rays
 from pyclrender.prt.spec import TransferSpec
 from pyclrender.prt.storage import PRTData
 from pyclrender.prt.transfer import precompute_transfer
@@ -41,6 +42,7 @@ def sun_and_sky_lighting():
     return sh_eval_numpy(q, 7).T @ (f(q) * w[:, None])
 
 
+@pytest.mark.slow
 def test_shadowed_prt_converges_to_path_traced_direct_light(rt, tmp_path):
     if rt.oclgrind:
         pytest.skip("the path-traced reference takes minutes on Oclgrind; the transfer kernels "
@@ -78,6 +80,7 @@ def test_shadowed_prt_converges_to_path_traced_direct_light(rt, tmp_path):
     assert abs(biases[2]) > 0.03
 
 
+@pytest.mark.slow
 def test_convex_furnace_relights_to_albedo(rt):
     s = trimesh.creation.icosphere(1 if rt.oclgrind else 2)
     v = np.asarray(s.vertices)

@@ -14,7 +14,7 @@ from pyclrender.cache.sdrc_ltree import (LTreeStore, chord_to_angle, nearest_dev
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer, glossy_mc, radiance_batch
-from pyclrender.integrators.glossy_methods import get_method
+from pyclrender.glossy.methods import get_method
 from pyclrender.scene import load_scene
 from pyclrender.scene import materials as M
 from pyclrender.scene.builder import SceneBuilder
@@ -306,6 +306,7 @@ def test_caching_near_corners_leaks_no_more_than_the_stated_bound(rt, method):
     assert np.all(got.max(1) > 0)
 
 
+@pytest.mark.slow
 def test_sdrc_is_deterministic_on_every_device(rt):
     size = (8, 4) if rt.oclgrind else (24, 12)
     scene = load_scene("gloss-ladder").with_resolution(*size)

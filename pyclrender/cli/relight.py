@@ -12,8 +12,6 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..device import get_runtime
 
 
@@ -51,12 +49,6 @@ def _vector(text: str, what: str):
     return tuple(v)
 
 
-def default_camera(vertices: np.ndarray, fov: float, width: int, height: int, up):
-    """Looking at the bounding box's centre along -z, far enough to frame its sphere."""
-    from ..relight.orbit import framing_camera
-    return framing_camera(vertices, fov, width, height, up)
-
-
 def run(args) -> int:
     from ..imageio import write_exr, write_png
     from ..prt.lighting import parse_environment
@@ -64,7 +56,7 @@ def run(args) -> int:
     from ..relight.session import RelightSession
     from ..prt.compressed import CompressedFileError, load_compressed
     from ..prt.storage import TransferFileError, load_transfer
-    from ..scene.camera import Camera
+    from ..scene.camera import Camera, framing_camera
     from ..scene.errors import SceneError
     from . import UsageError
 
@@ -101,7 +93,7 @@ def run(args) -> int:
             camera = Camera(_vector(parts[0], "--camera eye"), _vector(parts[1], "--camera target"),
                             up, args.fov, args.width, args.height)
         else:
-            camera = default_camera(data.mesh.vertices, args.fov, args.width, args.height, up)
+            camera = framing_camera(data.mesh.vertices, args.fov, args.width, args.height, up)
     except SceneError as exc:
         raise UsageError(str(exc)) from None
     rt = get_runtime(args.device)

@@ -33,14 +33,15 @@ import numpy as np
 
 from ..compression.classify import STRATEGIES
 from ..compression.iterate import IterationState, lpca_iterations
-from ..compression.lpca import check_array
-from ..compression.objective import normalisers, normalised
+from ..compression.lpca import assign, check_array
+from ..compression.objective import normalisers, normalised, objective_raw
 from ..compression.seeding import INITS
 from ..device import Runtime
-from .mesh import PRTMesh, prt_mesh
+from ..imageio.atomic import replace_folder, write_json
+from .mesh import PRTMesh
 from .spec import TransferSpec
-from .storage import (MESH_ARRAYS, PRTData, _replace_folder, _write_json, partial_path,
-                      read_folder_meta)
+from .storage import (MESH_ARRAYS, PRTData, TransferFileError, partial_path, read_folder_meta,
+                      read_npy, stored_mesh)
 
 FORMAT = "pyclrender-cpca"
 VERSION = 1
@@ -76,7 +77,13 @@ class CompressedData:
 def transfer_vectors(data: PRTData) -> np.ndarray:
     """The transfer as float64 rows (V, D): vectors as they are, matrices flattened row-major."""
     t = np.asarray(data.transfer, dtype=np.float64)
-    return check_array(t.reshape(len(t), -1), name=f"{data.path}/transfer.npy")
+    flat = t.reshape(len(t), -1)
+    bad = ~np.isfinite(flat).all(axis=1)
+    if bad.any():
+        v = int(np.argmax(bad))
+        raise TransferFileError(f"{data.path}/transfer.npy: the transfer of vertex {v} holds NaN "
+                                f"or Inf ({int(bad.sum()):,} of {len(flat):,} vertices do)")
+    return check_array(flat, name=f"{data.path}/transfer.npy")
 
 
 def source_digest(data: PRTData) -> str:
@@ -117,7 +124,7 @@ def _save_state(folder: Path, state: IterationState) -> None:
             np.save(f, getattr(state, name))
             f.flush()
             os.fsync(f.fileno())
-    _write_json(folder / "state.json", {"iteration": state.iteration, "phi_raw": state.phi_raw,
+    write_json(folder / "state.json", {"iteration": state.iteration, "phi_raw": state.phi_raw,
                                         "converged": state.converged})
 
 
@@ -143,7 +150,7 @@ def _resume(work: Path, job: dict, log) -> tuple:
             log(f"discarding {work}: no complete checkpoint")
         shutil.rmtree(work)
     work.mkdir()
-    _write_json(work / "job.json", job)
+    write_json(work / "job.json", job)
     return None, None
 
 
@@ -197,14 +204,20 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
             _save_state(work / name, state)
             old = progress.get("folder")
             progress["folder"] = name
-            _write_json(work / "progress.json", progress)
+            write_json(work / "progress.json", progress)
             if old and old != name:
                 shutil.rmtree(work / old, ignore_errors=True)
             if on_iteration is not None:
                 on_iteration(state, row)
             t_it = time.perf_counter()
     seconds = time.perf_counter() - t0
-    labels = state.labels
+    # the estimator's last assignment (LPCA.fit): labels are the final model's nearest subspaces
+    labels = assign(X, state.means, state.components)
+    phi = state.phi_raw
+    history = list(progress["history"])
+    if np.any(labels != state.labels):
+        phi = objective_raw(X, labels, state.means, state.components)
+        history.append(phi)
     coefs = np.einsum("vld,vd->vl", state.components[labels], X - state.means[labels])
     final = {"labels": labels.astype(np.int32), "means": state.means.astype(np.float32),
              "components": state.components.astype(np.float32),
@@ -219,20 +232,20 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
     meta.update({"source": data.meta, "source_path": str(data.path),
                  "transfer_shape": list(data.transfer.shape[1:]), "n_vertices": int(len(X)),
                  "dim": int(X.shape[1]), "iterations": int(state.iteration),
-                 "converged": bool(state.converged), "objective_history": progress["history"],
-                 "objective": normalised(state.phi_raw, normalisers(X)),
+                 "converged": bool(state.converged), "objective_history": history,
+                 "objective": normalised(phi, normalisers(X)),
                  "n_components_per_cluster": [int(u) for u in state.n_components],
                  "distances_computed": int(computed), "distances_skipped": int(skipped),
                  "iteration_rows": rows, "seconds_this_run": seconds,
                  "device": rt.name if rt is not None else "numpy",
                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
-    _write_json(work / "meta.json", meta)
+    write_json(work / "meta.json", meta)
     for p in list(work.iterdir()):
         if p.is_dir():
             shutil.rmtree(p)
     (work / "progress.json").unlink()
     (work / "job.json").unlink()
-    _replace_folder(work, out)
+    replace_folder(work, out)
     return out
 
 
@@ -241,12 +254,8 @@ def load_compressed(path) -> CompressedData:
     path = Path(path)
     meta = read_folder_meta(path, CompressedFileError, ".cpca", FORMAT, VERSION)
     meta_path = path / "meta.json"
-    a = {}
-    for name in ("labels", "means", "components", "coefficients") + MESH_ARRAYS:
-        f = path / f"{name}.npy"
-        if not f.is_file():
-            raise CompressedFileError(f"{path}: {name}.npy is missing")
-        a[name] = np.load(f)
+    a = {name: read_npy(path / f"{name}.npy", CompressedFileError)
+         for name in ("labels", "means", "components", "coefficients") + MESH_ARRAYS}
     try:
         nv, k, n, d = (int(meta[key]) for key in ("n_vertices", "n_clusters", "n_components",
                                                    "dim"))
@@ -258,9 +267,14 @@ def load_compressed(path) -> CompressedData:
         if a[name].shape != shape:
             raise CompressedFileError(f"{path}/{name}.npy: shape {a[name].shape}, meta.json "
                                       f"says {shape}")
+    if not np.issubdtype(a["labels"].dtype, np.integer):
+        raise CompressedFileError(f"{path}/labels.npy: {a['labels'].dtype}, not integer ids")
+    for name in ("means", "components", "coefficients"):
+        if not np.isfinite(a[name]).all():
+            raise CompressedFileError(f"{path}/{name}.npy: holds NaN or Inf")
     if a["labels"].size and (a["labels"].min() < 0 or a["labels"].max() >= k):
         raise CompressedFileError(f"{path}/labels.npy: cluster ids outside 0..{k - 1}")
-    mesh = prt_mesh(a["vertices"], a["triangles"], a["normals"], meta["source"].get("source", ""))
+    mesh = stored_mesh(a, str(meta["source"].get("source", "")), path, CompressedFileError)
     if mesh.n_vertices != nv or mesh.digest() != mesh_hash:
         raise CompressedFileError(f"{path}: the stored mesh does not match meta.json's hash")
     return CompressedData(meta, a["labels"], a["means"], a["components"], a["coefficients"],

@@ -17,7 +17,6 @@ When all passes are done the folder gets its meta.json and is renamed to ``NAME.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ import numpy as np
 from numpy.lib.format import open_memmap
 
 from ..device import Runtime
+from ..imageio.atomic import replace_folder, write_json
 from .mesh import PRTMesh, prt_mesh
 from .spec import TransferSpec
 from .transfer import TransferRunner, array_shapes, check_budget
@@ -55,15 +55,6 @@ class PRTData:
         return TransferSpec.from_meta(self.meta["spec"])
 
 
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.part")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=True)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _job(mesh: PRTMesh, spec: TransferSpec) -> dict:
     return {"format": FORMAT, "version": VERSION, "mesh_hash": mesh.digest(),
             "n_vertices": mesh.n_vertices, "spec": spec.to_meta()}
@@ -85,6 +76,8 @@ def read_folder_meta(path: Path, error: type, kind: str, fmt: str, version) -> d
         meta = json.loads(meta_path.read_text())
     except ValueError as exc:
         raise error(f"{meta_path}: not JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise error(f"{meta_path}: not a JSON object")
     if meta.get("format") != fmt or meta.get("version") != version:
         raise error(f"{meta_path}: format {meta.get('format')!r} version "
                     f"{meta.get('version')!r}, expected {fmt!r} {version}")
@@ -126,8 +119,8 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
         work.mkdir()
         for name, shape in shapes.items():
             open_memmap(work / f"{name}.npy", mode="w+", dtype=np.float32, shape=shape).flush()
-        _write_json(work / "progress.json", {})
-        _write_json(work / "job.json", job)
+        write_json(work / "progress.json", {})
+        write_json(work / "job.json", job)
     arrays = {name: open_memmap(work / f"{name}.npy", mode="r+") for name in shapes}
     for name, a in arrays.items():
         if a.shape != shapes[name] or a.dtype != np.float32:
@@ -137,7 +130,7 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
     def checkpoint(name: str, n_done: int) -> None:
         arrays[name].flush()  # rows reach the file before progress says they exist
         done[name] = n_done
-        _write_json(work / "progress.json", done)
+        write_json(work / "progress.json", done)
 
     t0 = time.perf_counter()
     runner = TransferRunner(rt, mesh, spec, batch_vertices)
@@ -160,20 +153,28 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
     (work / "progress.json").unlink()
     (work / "job.json").unlink()
-    _write_json(work / "meta.json", meta)
-    _replace_folder(work, out)
+    write_json(work / "meta.json", meta)
+    replace_folder(work, out)
     return out
 
 
-def _replace_folder(src: Path, dst: Path) -> None:
-    """Rename ``src`` to ``dst``; an existing ``dst`` is moved aside first and then removed."""
-    old = None
-    if dst.exists():
-        old = dst.with_name(f".{dst.name}.old.{os.getpid()}")
-        os.replace(dst, old)
-    os.replace(src, dst)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+def read_npy(path: Path, error: type, mmap: bool = False) -> np.ndarray:
+    """One ``.npy`` array of an output folder; ``error`` names the file when it is missing,
+    truncated or not an array (no pickles: ``allow_pickle`` stays off)."""
+    if not path.is_file():
+        raise error(f"{path.parent}: {path.name} is missing")
+    try:
+        return np.load(path, mmap_mode="r" if mmap else None)
+    except Exception as exc:  # numpy raises many types for a damaged header or body
+        raise error(f"{path}: not a readable .npy array ({type(exc).__name__}: {exc})") from None
+
+
+def stored_mesh(arrays: dict, source: str, where: Path, error: type) -> PRTMesh:
+    """The mesh kept in an output folder, or ``error`` naming the folder."""
+    try:
+        return prt_mesh(arrays["vertices"], arrays["triangles"], arrays["normals"], source)
+    except ValueError as exc:
+        raise error(f"{where}: stored mesh: {exc}") from None
 
 
 def load_transfer(path, mesh: Optional[PRTMesh] = None, mmap: bool = True) -> PRTData:
@@ -195,19 +196,15 @@ def load_transfer(path, mesh: Optional[PRTMesh] = None, mmap: bool = True) -> PR
         nv = int(meta["n_vertices"])
     except (KeyError, TypeError, ValueError) as exc:
         raise TransferFileError(f"{meta_path}: bad spec or counts ({exc})") from None
-    arrays = {}
-    for name in ("transfer",) + MESH_ARRAYS:
-        f = path / f"{name}.npy"
-        if not f.is_file():
-            raise TransferFileError(f"{path}: {name}.npy is missing")
-        arrays[name] = np.load(f, mmap_mode="r" if (mmap and name == "transfer") else None)
+    arrays = {name: read_npy(path / f"{name}.npy", TransferFileError,
+                             mmap=mmap and name == "transfer")
+              for name in ("transfer",) + MESH_ARRAYS}
     want = array_shapes(spec, nv)["transfer"]
     t = arrays["transfer"]
     if t.shape != want or t.dtype != np.float32:
         raise TransferFileError(f"{path}/transfer.npy: {t.shape} {t.dtype}, meta.json says "
                                 f"{want} float32")
-    stored = prt_mesh(arrays["vertices"], arrays["triangles"], arrays["normals"],
-                      meta.get("source", ""))
+    stored = stored_mesh(arrays, str(meta.get("source", "")), path, TransferFileError)
     if stored.n_vertices != nv or stored.digest() != meta["mesh_hash"]:
         raise TransferFileError(f"{path}: the stored mesh does not match meta.json's hash")
     if mesh is not None and mesh.digest() != meta["mesh_hash"]:

@@ -6,25 +6,9 @@ import math
 
 import numpy as np
 
-from ..scene.camera import Camera
+from ..scene.camera import Camera, framing_camera  # noqa: F401 (the default framing, re-exported)
 
 MAX_PITCH = 89.0   # degrees: the view never reaches the up axis, where up x forward vanishes
-
-
-def framing_camera(vertices: np.ndarray, fov: float, width: int, height: int,
-                   up=(0.0, 1.0, 0.0)) -> Camera:
-    """Looking at the bounding box's centre along -z (along +y when ``up`` is near z), far enough
-    to frame its sphere."""
-    u = np.asarray(up, dtype=np.float64)
-    side = np.array([0.0, 0.0, 1.0])
-    if abs(u @ side) > 0.7 * np.linalg.norm(u):
-        side = np.array([0.0, -1.0, 0.0])
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 1e-6)
-    half = math.radians(fov) / 2.0 * min(1.0, width / height)
-    dist = 1.1 * radius / math.sin(half)
-    return Camera(tuple(centre + dist * side), tuple(centre), tuple(up), fov, width, height)
 
 
 def orbit(camera: Camera, yaw: float = 0.0, pitch: float = 0.0, zoom: float = 1.0) -> Camera:
