@@ -44,31 +44,46 @@ class PairQuantities:
     a: np.ndarray              # (k, k) |r_ij|^2
     g: np.ndarray              # (k, k, m) U_i r_ij
     C: np.ndarray              # (k, k, m, m) U_j U_i^T
-    dmu: np.ndarray            # (k, k) >= |mu_i - mu_j|
+    dmu: np.ndarray            # (k, k) >= |mu'_i| + |mu'_j| >= |mu_i - mu_j| (centred means)
     gamma: float               # the float64 error scale of the host's distances
 
 
 def pair_quantities(means: np.ndarray, components: np.ndarray, gamma: float) -> PairQuantities:
-    """kappa, a, g and C for every ordered pair (i, j): O(k^2 D m) work, O(k^2 m^2) memory."""
+    """kappa, a, g and C for every ordered pair (i, j): O(k^2 D m) work in three BLAS products,
+    O(k^2 m^2) memory; no (k, k, D) array.
+
+    With delta_ij = mu_i - mu_j and proj_ij = U_j delta_ij:
+    a_ij = |delta_ij|^2 - |proj_ij|^2 = |r_ij|^2, g_ij = U_i delta_ij - U_i U_j^T proj_ij = U_i r_ij.
+    The means are first centred on their average (which changes no delta), so the expanded forms
+    cancel against |mu'| = |mu - mean(mu)| rather than the data's offset. Each dot product carries
+    a float64 error of at most about D u times its magnitudes, all bounded by
+    M_ij = |mu'_i| + |mu'_j| (>= |delta_ij|): the errors of a, g and C stay below
+    gamma M_ij^2, gamma M_ij and gamma, which ``dmu`` >= M_ij (used for the kernel's host_gamma
+    term and for kappa's lower bound) covers with room.
+    """
     k, m, D = components.shape
-    delta = means[:, None, :] - means[None, :, :]                    # [i, j] = mu_i - mu_j
-    # r_ij = (I - U_j^T U_j) delta_ij, from the explicit residual (no cancellation in |r|^2).
-    proj = np.einsum("ijd,jld->ijl", delta, components)
-    r = delta - np.einsum("ijl,jld->ijd", proj, components)
-    a = np.einsum("ijd,ijd->ij", r, r)
-    dmu = np.sqrt(np.einsum("ijd,ijd->ij", delta, delta))
-    g = np.einsum("ild,ijd->ijl", components, r)
+    Mc = means - means.mean(axis=0)
+    nrm = np.einsum("jd,jd->j", Mc, Mc)
+    dsq = np.maximum(nrm[:, None] + nrm[None, :] - 2.0 * (Mc @ Mc.T), 0.0)
     flat = components.reshape(k * m, D)
+    P = (Mc @ flat.T).reshape(k, k, m)                               # [i, j, l] = u_jl . mu'_i
+    own = P[np.arange(k), np.arange(k)]                              # [j, l] = u_jl . mu'_j
+    proj = P - own[None, :, :]                                       # U_j delta_ij
+    a = np.maximum(dsq - np.einsum("ijl,ijl->ij", proj, proj), 0.0)
+    np.fill_diagonal(a, 0.0)
     C = (flat @ flat.T).reshape(k, m, k, m).transpose(2, 0, 1, 3)   # [i, j, l, l'] = u_jl . u_il'
-    # kappa lower bound: a carries a float64 error of at most gamma |delta|^2.
-    kappa_low = _down32(np.sqrt(np.maximum(a - gamma * dmu ** 2, 0.0)))
+    # U_i delta_ij = own[i] - P[j, i]; (U_i U_j^T proj)_q = sum_l C[i, j, l, q] proj_l
+    g = (own[:, None, :] - P.transpose(1, 0, 2)) - np.einsum("ijlq,ijl->ijq", C, proj)
+    rn = np.sqrt(nrm)
+    M = rn[:, None] + rn[None, :]
+    kappa_low = _down32(np.sqrt(np.maximum(a - gamma * M ** 2, 0.0)))
     np.fill_diagonal(kappa_low, 0.0)
     order = np.argsort(kappa_low, axis=1, kind="stable").astype(np.int32)
     return PairQuantities(
         order=order,
         kappa_sorted=np.ascontiguousarray(np.take_along_axis(kappa_low, order, axis=1)),
         a=a.astype(_F32), g=np.ascontiguousarray(g, dtype=_F32),
-        C=np.ascontiguousarray(C, dtype=_F32), dmu=_up32(dmu), gamma=float(gamma))
+        C=np.ascontiguousarray(C, dtype=_F32), dmu=_up32(M), gamma=float(gamma))
 
 
 def point_thresholds(d_sq: np.ndarray, rho_sq: np.ndarray, coef: np.ndarray, slack_scale: np.ndarray,

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..device import Runtime
 from .bounds import bound_scan_device, bound_scan_numpy, own_distances, scan_inputs
+from .classify_device import classify_brute_device, classify_sortcluster_device
 from .distance import canonical_distance_sq, distances_to_all, distances_to_cluster, error_scale
 
 
@@ -34,6 +35,7 @@ class ClassifyStats:
     computed: int = 0
     skipped: int = 0
     canonical: int = 0          # near-tie distances settled by the exactly rounded routine
+    ambiguous: int = 0          # vectors the device's float32 intervals left to the host
     seconds: dict = field(default_factory=dict)
 
 
@@ -82,10 +84,13 @@ def classify_sortcluster(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
                          components: np.ndarray, previous: np.ndarray, rt: Runtime = None) -> tuple:
     """SortCluster: exact distance to the previous cluster, bound tests, exact distances of the rest.
 
-    The bound tests and the sorted scan run on ``rt``'s device when given, else in numpy
-    (:func:`.bounds.bound_scan_numpy`); the surviving candidates' distances are computed here in
-    float64 by the same routine as brute force, grouped per cluster.
+    With ``rt``, the scan and the survivors' distances run in one kernel
+    (:func:`.classify_device.classify_sortcluster_device`). Without, the bound tests run in numpy
+    (:func:`.bounds.bound_scan_numpy`) and the surviving candidates' distances are computed here in
+    float64 by the same routine as brute force, grouped per cluster (the reference path).
     """
+    if rt is not None:                           # scan and survivors in one kernel
+        return classify_sortcluster_device(X, x_sq, means, components, previous, rt)
     n = len(X)
     k, m, D = components.shape
     if m == 0:                                   # a zero row spans nothing: same distances
@@ -119,7 +124,8 @@ def classify_sortcluster(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
     return labels, stats
 
 
-STRATEGIES = {"brute": classify_brute, "sortcluster": classify_sortcluster}
+STRATEGIES = {"brute": classify_brute, "sortcluster": classify_sortcluster,
+              "brute-device": classify_brute_device}
 
 
 def classify(strategy: str, X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,

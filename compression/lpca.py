@@ -163,7 +163,7 @@ class LPCA:
         """Fit the subspaces to X of shape (n_samples, n_features); returns self."""
         X = check_array(X)
         self._check_params(*X.shape)
-        rt = self._runtime() if self.classify == "sortcluster" else None
+        rt = self._runtime() if self.classify != "brute" else None
         rng = np.random.default_rng(self.random_state)
         history, stats_rows = [], []
         computed = skipped = 0

@@ -6,7 +6,8 @@
  *   thr2sq[x] >= (2 d_up(x) + dc(x))^2       (dc >= |c - coef|, the error of the coefficients)
  *   kappa_sorted[i][t] <= d(mu_i, A_j), j = order[i][t], ascending in t
  * and the per-pair quantities of bound B2 (r_ij = (I - U_j^T U_j)(mu_i - mu_j)):
- *   a[i][j] = |r_ij|^2, g[i][j] = U_i r_ij (M), C[i][j] = U_j U_i^T (M x M), dmu[i][j] >= |mu_i - mu_j|.
+ *   a[i][j] = |r_ij|^2, g[i][j] = U_i r_ij (M), C[i][j] = U_j U_i^T (M x M), dmu[i][j] >= |mu'_i| + |mu'_j|
+ *   (means centred on their average, so dmu >= |mu_i - mu_j| and bounds the float64 error scale).
  *
  * Why the tests are lower bounds: x -> d(x, A_j) is 1-Lipschitz, so d(x, A_j) >= d(y, A_j) - |x - y|.
  *  B1, y = mu_i:  d(x, A_j) >= kappa_ij - rho_i. Prune when kappa_ij > rho_i + d_up, i.e. the bound
@@ -17,14 +18,13 @@
  * The float32 evaluation of q = d(p, A_j)^2 is tested as q - E > thr2sq with E a bound on its
  * rounding error: each of the four terms carries at most (3M + 8) FLT_EPSILON times the sum of
  * the magnitudes of its products (inputs rounded once, M-term sums, the squares), doubled for
- * room; host_gamma (dmu + |c|)^2 covers the float64 error of a, g and C themselves.
+ * room; host_gamma (dmu + |c|)^2 covers the float64 error of a, g and C themselves (their expanded
+ * forms err by at most about 10 D u dmu^2, host_gamma >= 288 D u: compression/bounds.py).
  * A pruned cluster is strictly farther than the current one, so the host's exact argmin over the
  * candidates written here is the argmin over all clusters (ties to the lowest index included).
  */
 
-#ifndef LPCA_M
-#error "LPCA_M (the number of components) must be defined"
-#endif
+#include "lpca_bounds.h"
 
 __kernel void lpca_bound_scan(const uint n, const uint k,
                               __global const int *labels,        /* (n)            */
@@ -61,28 +61,7 @@ __kernel void lpca_bound_scan(const uint n, const uint k,
             out[j] = 0;
             continue;
         }
-        const size_t p = (size_t)i * k + j;
-        __global const float *gp = g + p * LPCA_M;
-        __global const float *Cp = C + p * LPCA_M * LPCA_M;
-        float gc = 0.0f, tg = 0.0f, ccp = 0.0f, tC = 0.0f;
-        for (int l = 0; l < LPCA_M; ++l) {
-            const float prod = gp[l] * c[l];
-            gc += prod;
-            tg += fabs(prod);
-            float s = 0.0f, sa = 0.0f;
-            for (int m = 0; m < LPCA_M; ++m) {
-                const float e = Cp[l * LPCA_M + m] * c[m];
-                s += e;
-                sa += fabs(e);
-            }
-            ccp += s * s;
-            tC += sa * sa;
-        }
-        const float ap = a[p];
-        const float q = ap + 2.0f * gc + cc - ccp;
-        const float dm = dmu[p] + cn;
-        const float err = (6.0f * LPCA_M + 16.0f) * FLT_EPSILON * (ap + 2.0f * tg + cc + tC)
-                          + 4.0f * host_gamma * dm * dm;
-        out[j] = (q - err > t2) ? 0 : 1;                           /* B2 */
+        out[j] = lpca_b2_prunes(c, cc, cn, (size_t)i * k + j, a, g, C, dmu, host_gamma, t2)
+                 ? 0 : 1;                                          /* B2 */
     }
 }
