@@ -15,6 +15,7 @@ from ..device import Runtime
 from .classify import ClassifyStats, classify
 from .objective import objective_raw, point_residuals
 from .pca import fit_subspaces
+from .pca_warm import fit_subspaces_warm
 from .seeding import initial_partition
 
 
@@ -83,7 +84,7 @@ def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str
         yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, resume_from)
         return
     t0 = time.perf_counter()
-    labels, _ = initial_partition(X, k, init, rng, sortmeans_reading)
+    labels, _ = initial_partition(X, k, init, rng, sortmeans_reading, rt)
     labels = np.asarray(labels, dtype=np.int64)
     seed_s = time.perf_counter() - t0
     zero = np.zeros((k, m, X.shape[1]))
@@ -114,7 +115,8 @@ def _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, start: IterationState):
             return
         labels = new
         t0 = time.perf_counter()
-        means, comps, used = fit_subspaces(X, labels, k, m, previous_means=means)
+        # warm-started from the previous bases (pca_warm.py: same subspaces within its tolerance)
+        means, comps, used, _ = fit_subspaces_warm(X, labels, k, m, means, comps, used)
         pca_s = time.perf_counter() - t0
         phi_prev, phi = phi, objective_raw(X, labels, means, comps)
         small_fall = phi_prev - phi <= tol * phi_prev

@@ -21,10 +21,19 @@ import numpy as np
 _MARGIN = 1e-9
 
 
-def _rowdist(A: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Squared distances of rows of A to s; per-row sums, so a row's value ignores the others."""
-    d = A - s
-    return np.square(d).sum(axis=1)
+_CHUNK = 4096      # rows per temporary: keeps the differences in cache instead of N x D at once
+
+
+def _rowdist(A: np.ndarray, s: np.ndarray, rows: np.ndarray = None) -> np.ndarray:
+    """Squared distances of rows of A (or of A[rows]) to s; per-row sums, so a row's value
+    ignores the others and the chunking (the same value whichever caller asks)."""
+    n = len(A) if rows is None else len(rows)
+    out = np.empty(n)
+    for c in range(0, n, _CHUNK):
+        block = A[c:c + _CHUNK] if rows is None else A[rows[c:c + _CHUNK]]
+        d = block - s
+        out[c:c + _CHUNK] = np.einsum("ij,ij->i", d, d)
+    return out
 
 
 def _draw(rng: np.random.Generator, d2: np.ndarray, chosen: list) -> int:
@@ -55,34 +64,31 @@ def kmeans_plusplus(X: np.ndarray, k: int, rng: np.random.Generator) -> tuple:
 
 
 def kmeans_plusplus_sorted(X: np.ndarray, k: int, rng: np.random.Generator) -> tuple:
-    """SortMeans++ R1: k-means++ with triangle-inequality pruning; identical seeds and D^2."""
+    """SortMeans++ R1: k-means++ with triangle-inequality pruning; identical seeds and D^2.
+
+    Vectorised over the vectors: with a(x) the index of x's nearest seed, x is examined for the
+    new seed s_t only when D^2(x) > |s_a(x) - s_t|^2 / 4 (with a margin), one mask over all x per
+    seed instead of a walk over sorted cells; the examined set is the same, so are the seeds.
+    """
     n = len(X)
     first = int(rng.integers(n))
     chosen = [first]
     d2 = _rowdist(X, X[first])
-    cells = [np.argsort(-d2, kind="stable")]            # cell j: its vectors, D^2 descending
+    owner = np.zeros(n, dtype=np.int64)                 # index into ``chosen`` of the nearest
     count = n
     for t in range(1, k):
         s_idx = _draw(rng, d2, chosen)
         s = X[s_idx]
-        sd2 = _rowdist(X[np.array(chosen)], s)          # |s_j - s_t|^2
+        limit = _rowdist(X, s, np.array(chosen)) / (4.0 * (1.0 + _MARGIN))   # |s_j - s_t|^2 / 4
         chosen.append(s_idx)
-        moved = []
-        for j, cell in enumerate(cells):
-            limit = sd2[j] / (4.0 * (1.0 + _MARGIN))    # examine only D^2 > |s_j - s_t|^2 / 4
-            m = int(np.searchsorted(-d2[cell], -limit, side="left"))
-            if m == 0:
-                continue
-            cand = cell[:m]
-            new = _rowdist(X[cand], s)
-            count += m
-            move = new < d2[cand]
-            if np.any(move):
-                d2[cand[move]] = new[move]
-                moved.append(cand[move])
-                cells[j] = np.concatenate([cand[~move], cell[m:]])
-        new_cell = np.concatenate(moved) if moved else np.zeros(0, dtype=np.int64)
-        cells.append(new_cell[np.argsort(-d2[new_cell], kind="stable")])
+        cand = np.nonzero(d2 > limit[owner])[0]
+        if len(cand) == 0:
+            continue
+        new = _rowdist(X, s, cand)
+        count += len(cand)
+        move = new < d2[cand]
+        d2[cand[move]] = new[move]
+        owner[cand[move]] = t
     return np.array(chosen), count
 
 
@@ -91,6 +97,14 @@ def nearest_center(X: np.ndarray, centers: np.ndarray) -> np.ndarray:
     x_sq = np.einsum("ij,ij->i", X, X)
     d2 = x_sq[:, None] - 2.0 * X @ centers.T + np.einsum("ij,ij->i", centers, centers)[None]
     return np.argmin(d2, axis=1)
+
+
+def _nearest_seed(X: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """The exact nearest centre by the LPCA brute-force classifier with m = 0 (one BLAS product
+    per row chunk, canonical ties to the lowest index)."""
+    from .classify import classify_brute
+    x_sq = np.einsum("ij,ij->i", X, X)
+    return classify_brute(X, x_sq, centers, np.zeros((len(centers), 0, X.shape[1])))[0]
 
 
 def sort_means_assign(X: np.ndarray, centers: np.ndarray, labels: np.ndarray) -> tuple:
@@ -126,30 +140,55 @@ def sort_means_assign(X: np.ndarray, centers: np.ndarray, labels: np.ndarray) ->
     return best, count
 
 
-def sort_means(X: np.ndarray, seeds: np.ndarray, max_iter: int = 50) -> tuple:
+def _cluster_sums(X: np.ndarray, labels: np.ndarray, k: int) -> tuple:
+    """(sums (k, D), counts (k,)) by one sort and a segmented reduction (not np.add.at)."""
+    order = np.argsort(labels, kind="stable")
+    counts = np.bincount(labels, minlength=k)
+    sums = np.zeros((k, X.shape[1]))
+    nz = np.nonzero(counts)[0]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])[nz]
+    sums[nz] = np.add.reduceat(X[order], starts, axis=0)
+    return sums, counts
+
+
+def sort_means(X: np.ndarray, seeds: np.ndarray, max_iter: int = 50, rt=None) -> tuple:
     """k-means (Lloyd) from the given seed vectors with sort-means assignment.
 
-    An empty cluster takes the vector farthest from its centre (lowest index on ties).
+    The assignment is the LPCA classifier with subspaces of dimension 0: with ``rt``, the
+    SortCluster kernel, whose bound B1 with m = 0 is Phillips's sort-means test
+    (|c_i - c_j| > 2 |x - c_i|, scan in sorted order); without, brute force by BLAS. Both give
+    the exact nearest centre, ties to the lowest index (classify.py). An empty cluster takes the
+    vector farthest from its centre (lowest index on ties).
     Returns (labels, iterations, distance computations).
     """
-    k = len(seeds)
-    labels = nearest_center(X, X[seeds])
-    count = len(X) * k
+    from .classify import classify
+    k, D = len(seeds), X.shape[1]
+    x_sq = np.einsum("ij,ij->i", X, X)
+    zero = np.zeros((k, 0, D))
+    strategy = "brute" if rt is None else "sortcluster"
+    labels, st = classify("brute", X, x_sq, X[seeds], zero)
+    count = st.computed
+    sums, counts = _cluster_sums(X, labels, k)
     for it in range(1, max_iter + 1):
-        counts = np.bincount(labels, minlength=k)
-        sums = np.zeros((k, X.shape[1]))
-        np.add.at(sums, labels, X)
         centers = sums / np.maximum(counts, 1)[:, None]
-        for j in np.nonzero(counts == 0)[0]:
+        empty = np.nonzero(counts == 0)[0]
+        for j in empty:
             resid = np.square(X - centers[labels]).sum(axis=1)
             big = np.bincount(labels, minlength=k)[labels] > 1   # never empty another cluster
             r = int(np.argmax(np.where(big, resid, -1.0)))
             labels[r] = j
             centers[j] = X[r]
-        new, c = sort_means_assign(X, centers, labels)
-        count += c
-        if np.array_equal(new, labels):
+        if len(empty):
+            sums, counts = _cluster_sums(X, labels, k)
+        new, st = classify(strategy, X, x_sq, centers, zero, previous=labels, rt=rt)
+        count += st.computed
+        changed = np.nonzero(new != labels)[0]
+        if len(changed) == 0:
             return labels, it, count
+        # the sums move by the changed vectors only (late Lloyd steps move few of them)
+        np.subtract.at(sums, labels[changed], X[changed])
+        np.add.at(sums, new[changed], X[changed])
+        counts = np.bincount(new, minlength=k)
         labels = new
     return labels, max_iter, count
 
@@ -159,7 +198,7 @@ READINGS = ("R1", "R2")
 
 
 def initial_partition(X: np.ndarray, k: int, init: str, rng: np.random.Generator,
-                      reading: str = "R2") -> tuple:
+                      reading: str = "R2", rt=None) -> tuple:
     """The initial labels of LPCA for ``init`` in :data:`INITS` (``reading`` for sortmeans++).
 
     Returns (labels (N,), info) with info = {"seeds": indices or None, "distances": count,
@@ -178,8 +217,8 @@ def initial_partition(X: np.ndarray, k: int, init: str, rng: np.random.Generator
         seeds, info["distances"] = kmeans_plusplus_sorted(X, k, rng)
     else:
         seeds, _ = kmeans_plusplus_sorted(X, k, rng)
-        labels, info["kmeans_iterations"], info["distances"] = sort_means(X, seeds)
+        labels, info["kmeans_iterations"], info["distances"] = sort_means(X, seeds, rt=rt)
         info["seeds"] = seeds
         return labels, info
     info["seeds"] = seeds
-    return nearest_center(X, X[seeds]), info
+    return _nearest_seed(X, X[seeds]), info
