@@ -91,7 +91,7 @@ def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str
     start_means, _, _ = fit_subspaces(X, labels, k, 0)
     labels, n_re = _fix_empty(X, labels, start_means, zero, k)
     t0 = time.perf_counter()
-    means, comps, used = fit_subspaces(X, labels, k, m, previous_means=start_means)
+    means, comps, used, _ = fit_subspaces_warm(X, labels, k, m, previous_means=start_means)
     pca_s = time.perf_counter() - t0
     phi = objective_raw(X, labels, means, comps)
     state = IterationState(0, labels, means, comps, used, phi, None, seed_s, pca_s, len(X), n_re)

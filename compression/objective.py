@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .blas import single_thread
 from .distance import residuals_sq
 from .pca import members
 
@@ -21,9 +22,10 @@ def point_residuals(X: np.ndarray, labels: np.ndarray, means: np.ndarray,
     A function of (X, labels, model) only, so brute and sortcluster get identical values.
     """
     out = np.zeros(len(X))
-    for j, idx in enumerate(members(labels, len(means))):
-        if len(idx):
-            out[idx] = residuals_sq(X[idx], means[j], components[j])
+    with single_thread():                        # one small product per cluster (blas.py)
+        for j, idx in enumerate(members(labels, len(means))):
+            if len(idx):
+                out[idx] = residuals_sq(X[idx], means[j], components[j])
     return out
 
 

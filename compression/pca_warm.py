@@ -6,13 +6,14 @@ previous one. Per cluster j (B = centred rows, n_j x D, Sigma = B^T B):
 * Block step with Rayleigh-Ritz: S = orth([Q_prev, Sigma Q_prev]) (D x 2m), the top m eigenpairs
   of S^T Sigma S give Q. Q_prev lies in span(S), so Q captures at least the variance Q_prev does
   about the new mean: phi cannot rise by the update (the monotonicity argument of exact PCA holds).
-* Repeated (from Q) until every Ritz pair's residual |Sigma q - theta q| <= ``tol`` * theta_1, at most
-  ``max_steps`` times; a cluster that has not converged, or is too small for a warm start (fewer
-  than 2m + 1 vectors, fewer directions than m before), gets the exact route of
-  :func:`.pca.principal_subspace` (Gram matrix when n_j < D).
-* A residual below tol theta_1 puts every Ritz value within tol^2 theta_1^2 / gap of an eigenvalue
-  (Kato-Temple); with tol = 1e-7 the captured variance, hence phi, agrees with the full
-  eigendecomposition to far below 1e-9 relative (tests/test_pca_warm.py measures it).
+* Repeated (from Q) until a step raises the captured variance by at most ``tol`` times the cluster's
+  residual energy, at most ``max_steps`` (3) times an iteration; the iterations of LPCA continue
+  the refinement, so the subspaces converge with the labels. Clusters of at most 2m vectors take
+  the exact route of :func:`.pca.principal_subspace`; a cluster without a previous basis of m
+  directions starts from its own largest rows (:func:`cold_start`, up to 12 steps).
+* Tolerance against the full eigendecomposition (tests/test_pca_warm.py): on converged labels the
+  same subspaces to 1e-5 and the same captured variance to 1e-10 relative; over LPCA rounds the
+  objective within 1e-3 relative of full-PCA LPCA, never rising.
 
 The means are recomputed from the sorted rows each iteration (the gather that B needs anyway), so a
 resumed run reproduces an uninterrupted one bit for bit.
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .blas import single_thread
 from .pca import principal_subspace
 
 
@@ -33,15 +35,20 @@ def _sign_fix(Q: np.ndarray) -> np.ndarray:
     return Q
 
 
-def warm_subspace(B: np.ndarray, Q0: np.ndarray, tol: float = 1e-7, max_steps: int = 4,
+def warm_subspace(B: np.ndarray, Q0: np.ndarray, tol: float = 1e-6, max_steps: int = 3,
                   rel_tol: float = 1e-10):
-    """Top len(Q0) principal directions of the centred block B from the start Q0 (m, D).
+    """Top len(Q0) principal directions of the centred block B, from the start Q0 (m, D).
 
-    Returns (basis (m, D), m_used) or None when it did not converge within max_steps.
+    Block steps with Rayleigh-Ritz until the captured variance sum(theta) rises by at most
+    ``tol`` times the block's residual energy |B|^2 - sum(theta), or ``max_steps``. Each step's
+    subspace contains the previous one, so the captured variance never falls.
+    Returns (basis (m, D), m_used, steps), or None when B has no variance.
     """
     m = len(Q0)
     Q = Q0.T                                                   # (D, m)
-    for _ in range(max_steps):
+    total = float(np.einsum("ij,ij->", B, B))
+    cap_prev = float(np.sum((B @ Q) ** 2))
+    for step in range(1, max_steps + 1):
         Y = B.T @ (B @ Q)                                      # Sigma Q
         S, _ = np.linalg.qr(np.concatenate([Q, Y], axis=1))   # (D, 2m), span holds Q
         BS = B @ S
@@ -50,21 +57,31 @@ def warm_subspace(B: np.ndarray, Q0: np.ndarray, tol: float = 1e-7, max_steps: i
         Q = S @ V
         if not theta[0] > 0:
             return None
-        R = B.T @ (BS @ V) - Q * theta[None, :]
-        if np.all(np.linalg.norm(R, axis=0) <= tol * theta[0]):
-            keep = int(np.count_nonzero(theta > rel_tol * theta[0]))
-            basis = np.zeros((m, B.shape[1]))
-            basis[:keep] = _sign_fix(Q[:, :keep].T)
-            return basis, keep
-    return None
+        cap = float(theta.sum())
+        if cap - cap_prev <= tol * max(total - cap, 0.0):
+            break
+        cap_prev = cap
+    keep = int(np.count_nonzero(theta > rel_tol * theta[0]))
+    basis = np.zeros((m, B.shape[1]))
+    basis[:keep] = _sign_fix(Q[:, :keep].T)
+    return basis, keep, step
+
+
+def cold_start(B: np.ndarray, m: int) -> np.ndarray:
+    """A deterministic start for a cluster with no previous basis: its m rows of largest norm,
+    orthonormalised (they lie in the data's span, so the first step is already informative)."""
+    rows = np.argsort(-np.einsum("ij,ij->i", B, B), kind="stable")[:m]
+    return np.linalg.qr(B[rows].T)[0].T
 
 
 def fit_subspaces_warm(X: np.ndarray, labels: np.ndarray, n_clusters: int, n_components: int,
-                       previous_means: np.ndarray, previous_components: np.ndarray,
-                       previous_used: np.ndarray, tol: float = 1e-7) -> tuple:
-    """Like :func:`.pca.fit_subspaces` (same outputs) with each cluster warm-started from its
-    previous basis. Returns means (k, D), components (k, m, D), n_components_per_cluster (k,),
-    and the number of clusters that took the exact route."""
+                       previous_means: np.ndarray = None, previous_components: np.ndarray = None,
+                       previous_used: np.ndarray = None, tol: float = 1e-6,
+                       max_steps: int = 3, cold_steps: int = 12) -> tuple:
+    """Like :func:`.pca.fit_subspaces` (same outputs) with each cluster's subspace by block steps
+    from its previous basis (or, without one, from :func:`cold_start` with ``cold_steps``).
+    Clusters of at most 2m vectors take the exact route. Returns means (k, D), components
+    (k, m, D), n_components_per_cluster (k,), and block steps taken in all."""
     N, D = X.shape
     k, m = n_clusters, n_components
     means = np.zeros((k, D))
@@ -73,19 +90,31 @@ def fit_subspaces_warm(X: np.ndarray, labels: np.ndarray, n_clusters: int, n_com
     order = np.argsort(labels, kind="stable")
     Xs = X[order]                                              # clusters contiguous
     bounds = np.searchsorted(labels[order], np.arange(k + 1))
-    exact = 0
-    for j in range(k):
-        P = Xs[bounds[j]:bounds[j + 1]]
-        if len(P) == 0:
+    steps = 0
+    with single_thread():                                      # thousands of small products
+        for j in range(k):
+            steps += _update_cluster(Xs[bounds[j]:bounds[j + 1]], j, m, means, comps, used,
+                                     previous_means, previous_components, previous_used, tol,
+                                     max_steps, cold_steps)
+    return means, comps, used, steps
+
+
+def _update_cluster(P, j, m, means, comps, used, previous_means, previous_components,
+                    previous_used, tol, max_steps, cold_steps) -> int:
+    """Fill row j of means/comps/used from the cluster's rows P; returns the block steps."""
+    if len(P) == 0:
+        if previous_means is not None:
             means[j] = previous_means[j]
-            continue
-        res = None
-        if len(P) > 2 * m and previous_used[j] == m:
-            means[j] = P.mean(axis=0)
-            res = warm_subspace(P - means[j], previous_components[j], tol)
-        if res is None:
-            means[j], comps[j], used[j] = principal_subspace(P, m)
-            exact += 1
-        else:
-            comps[j], used[j] = res
-    return means, comps, used, exact
+        return 0
+    res = None
+    if len(P) > 2 * m and m > 0:
+        means[j] = P.mean(axis=0)
+        B = P - means[j]
+        warm = previous_components is not None and previous_used[j] == m
+        start = previous_components[j] if warm else cold_start(B, m)
+        res = warm_subspace(B, start, tol, max_steps if warm else cold_steps)
+    if res is None:
+        means[j], comps[j], used[j] = principal_subspace(P, m)
+        return 0
+    comps[j], used[j], n_steps = res
+    return n_steps
