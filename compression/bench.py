@@ -22,7 +22,7 @@ from .objective import normalisers
 from .synthetic import make_subspace_data
 
 LPCA_COLUMNS = ("dataset", "vectors", "dim", "k", "n", "init", "brute_s", "sortcluster_s",
-                "speedup", "skipped_fraction", "pca_s", "iterations", "phi")
+                "speedup", "skipped_fraction", "pca_s", "iterations", "phi", "fit_s")
 SEEDING_COLUMNS = ("dataset", "init", "seed", "phi", "iterations", "seconds")
 # init names as written in the tables; sortmeans++ appears once per reading.
 SEEDINGS = {"random": ("random", "R2"), "kmeans++": ("kmeans++", "R2"),
@@ -46,8 +46,19 @@ def compare_strategies(X: np.ndarray, n_clusters: int, n_components: int, init: 
                             np.random.default_rng(seed), rt if strategy == "sortcluster" else None,
                             reading) for strategy in ("brute", "sortcluster")]
     out = {"brute_s": 0.0, "sortcluster_s": 0.0, "pca_s": 0.0, "computed": 0, "skipped": 0,
-           "classifications": 0}
-    for b, s in zip(*runs):
+           "classifications": 0, "fit_s": 0.0}
+    # fit_s: the SortCluster run's own time (seeding, classification, PCA, objective), taken
+    # between its steps so brute force's share of the lockstep is not counted.
+    fit = 0.0
+    brute_run, sc_run = runs
+    while True:
+        try:
+            b = next(brute_run)
+        except StopIteration:
+            break
+        t0 = time.perf_counter()
+        s = next(sc_run)
+        fit += time.perf_counter() - t0
         if not (np.array_equal(b.labels, s.labels) and b.phi_raw == s.phi_raw):
             raise RuntimeError(f"iteration {b.iteration}: SortCluster differs from brute force")
         out["pca_s"] += b.pca_s
@@ -58,7 +69,10 @@ def compare_strategies(X: np.ndarray, n_clusters: int, n_components: int, init: 
             out["skipped"] += s.stats.skipped
             out["classifications"] += 1
         last = b
-    out.update(iterations=last.iteration, phi_raw=last.phi_raw)
+    t0 = time.perf_counter()
+    next(sc_run, None)                                     # let the SortCluster run finish
+    fit += time.perf_counter() - t0
+    out.update(iterations=last.iteration, phi_raw=last.phi_raw, fit_s=fit)
     return out
 
 
@@ -68,7 +82,8 @@ def lpca_rows(X, name: str, n_clusters: int, n_components: int,
     """lpca.csv rows: brute versus SortCluster (bounds on ``rt``, or numpy when None).
 
     brute_s and sortcluster_s are the total classification seconds of the fit; pca_s the total
-    of the per-cluster PCA updates (the same in both).
+    of the per-cluster PCA updates (the same in both); fit_s the whole SortCluster fit (seeding
+    included) to convergence or ``max_iter``.
     """
     X = check_array(X)
     var = normalisers(X)["variance"]
@@ -85,7 +100,8 @@ def lpca_rows(X, name: str, n_clusters: int, n_components: int,
                      "speedup": float(f"{b_s / f_s:.4g}") if f_s > 0 else float("nan"),
                      "skipped_fraction": round(c["skipped"] / total, 4) if total else 0.0,
                      "pca_s": round(c["pca_s"], 6), "iterations": c["iterations"],
-                     "phi": c["phi_raw"] / var if var > 0 else 0.0})
+                     "phi": c["phi_raw"] / var if var > 0 else 0.0,
+                     "fit_s": round(c["fit_s"], 3)})
     return rows
 
 

@@ -87,7 +87,7 @@ def test_bench_lpca_writes_both_tables(tmp_path, capsys):
     lpca = (tmp_path / "lpca.csv").read_text().splitlines()
     seeding = (tmp_path / "seeding.csv").read_text().splitlines()
     assert lpca[0] == ("dataset,vectors,dim,k,n,init,brute_s,sortcluster_s,speedup,"
-                       "skipped_fraction,pca_s,iterations,phi")
+                       "skipped_fraction,pca_s,iterations,phi,fit_s")
     assert len(lpca) == 5 and len(seeding) == 1 + 4 * 2
 
 

@@ -55,7 +55,8 @@ def register(sub, add_device_option) -> None:
     add_device_option(c)
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
     c.add_argument("--components", type=int, default=6, help="n (default 6)")
-    c.add_argument("--seeds", type=int, default=5, help="seeds per init in seeding.csv")
+    c.add_argument("--seeds", type=int, default=5,
+                   help="seeds per init in seeding.csv (0: no seeding table)")
     c.add_argument("--prt", action="append", default=[], metavar="NAME.prt",
                    help="also benchmark this precomputed transfer, one vector a vertex "
                         "(repeatable); --no-synthetic to leave the synthetic set out")
@@ -167,8 +168,10 @@ def run_lpca(args) -> int:
     from ..benchmarks.lpca import LPCA_COLUMNS, SEEDING_COLUMNS, bench_lpca, default_datasets
     from ..compression.bench import SEEDINGS
     from . import UsageError
-    _positive(clusters=args.clusters, components=args.components, seeds=args.seeds,
-              vectors=args.vectors, dim=args.dim, max_iter=args.max_iter)
+    _positive(clusters=args.clusters, components=args.components, vectors=args.vectors,
+              dim=args.dim, max_iter=args.max_iter)
+    if args.seeds < 0:
+        raise UsageError(f"--seeds must be >= 0, got {args.seeds}")
     inits = [i.strip() for i in args.inits.split(",") if i.strip()]
     unknown = [i for i in inits if i not in SEEDINGS]
     if unknown or not inits:
@@ -196,11 +199,16 @@ def run_lpca(args) -> int:
             rt.close()
     if out is not None:
         write_csv(out / "seeding.csv", seeding, SEEDING_COLUMNS)
+    from ..compression.blas import blas_info
+    blas = blas_info()
     if args.json:
-        print(json.dumps({"lpca": lpca, "seeding": seeding}, indent=2))
+        print(json.dumps({"lpca": lpca, "seeding": seeding, "blas": blas}, indent=2))
         return 0
     where = rt.name if rt is not None else "numpy bounds"
-    print(f"bench lpca ({where}): classification, brute vs SortCluster")
+    env = ", ".join(f"{k}={v}" for k, v in blas["env"].items() if v is not None) or "none set"
+    print(f"bench lpca ({where}): classification, brute ({blas['blas']} {blas['version']}, "
+          f"{blas['threads']} threads, {blas['architecture']}; environment: {env}) "
+          "vs SortCluster")
     print(format_table(lpca, LPCA_COLUMNS), end="")
     print("seeding (final phi per seed)")
     print(format_table(seeding, SEEDING_COLUMNS), end="")
