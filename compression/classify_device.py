@@ -159,25 +159,20 @@ def classify_brute_device(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
     return labels, stats
 
 
-def classify_sortcluster_device(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
-                                components: np.ndarray, previous: np.ndarray, rt: Runtime,
-                                local_size=None) -> tuple:
-    """SortCluster with the scan and the survivors' distances in ``lpca_classify_sortcluster``."""
-    from .classify import ClassifyStats
-    components = _padded_model(components)
+def sortcluster_kernel(rt: Runtime, X: np.ndarray, means: np.ndarray, components: np.ndarray,
+                       previous: np.ndarray, pq=None, local_size=None) -> tuple:
+    """One launch of ``lpca_classify_sortcluster``: (labels, ambiguous, evaluated) per vector,
+    before the host settles the ambiguous ones. ``components`` with m >= 1 rows."""
     k, m, D = components.shape
     n = len(X)
-    stats = ClassifyStats()
-    previous = np.asarray(previous, dtype=np.int64)
+    gamma = error_scale(D, m)
+    if pq is None:
+        pq = pair_quantities(means, components, gamma)
     labels = np.zeros(n, dtype=np.int32)
     amb = np.zeros(n, dtype=np.uint8)
     evaluated = np.zeros(n, dtype=np.uint32)
-    gamma = error_scale(D, m)
     if n == 0:
-        return labels.astype(np.int64), stats
-    t0 = time.perf_counter()
-    pq = pair_quantities(means, components, gamma)
-    t1 = time.perf_counter()
+        return labels, amb, evaluated
     data = ResidentData.of(rt, X)
     mu, U, mn = _model_buffers(rt, means, components, data.DP)
     mf = cl.mem_flags
@@ -196,12 +191,35 @@ def classify_sortcluster_device(X: np.ndarray, x_sq: np.ndarray, means: np.ndarr
     kappa, eps_c, gs = kernel_constants(data.DP, m)
     mn_max = _up32(np.sqrt(np.einsum("jd,jd->j", means, means).max()))
     knl(rt.queue, (global_size(n, ls),), ls, np.uint32(n), np.uint32(k), buf(perm, np.int32),
-        data.X, data.xn, mu, U, mn, _F32(_up32(kappa)), _F32(_up32(gamma)), _F32(_up32(eps_c)),
-        _F32(_up32(gs)), _F32(mn_max), buf(previous, np.int32), buf(pq.order, np.int32), buf(pq.kappa_sorted, _F32), buf(pq.a, _F32), buf(pq.g, _F32),
-        buf(pq.C, _F32), buf(pq.dmu, _F32), _F32(pq.gamma), d_lab, d_amb, d_ev)
+        data.X, data.xn, mu, U, mn, _F32(_up32(kappa)), _F32(_up32(gamma)),
+        _F32(_up32(eps_c)), _F32(_up32(gs)), _F32(mn_max), buf(previous, np.int32),
+        buf(pq.order, np.int32), buf(pq.kappa_sorted, _F32), buf(pq.a, _F32),
+        buf(pq.g, _F32), buf(pq.C, _F32), buf(pq.dmu, _F32), _F32(pq.gamma),
+        d_lab, d_amb, d_ev)
     cl.enqueue_copy(rt.queue, labels, d_lab)
     cl.enqueue_copy(rt.queue, amb, d_amb)
     cl.enqueue_copy(rt.queue, evaluated, d_ev)
+    return labels, amb, evaluated
+
+
+def classify_sortcluster_device(X: np.ndarray, x_sq: np.ndarray, means: np.ndarray,
+                                components: np.ndarray, previous: np.ndarray, rt: Runtime,
+                                local_size=None) -> tuple:
+    """SortCluster with the scan and the survivors' distances in ``lpca_classify_sortcluster``."""
+    from .classify import ClassifyStats
+    components = _padded_model(components)
+    k, m, D = components.shape
+    n = len(X)
+    stats = ClassifyStats()
+    previous = np.asarray(previous, dtype=np.int64)
+    gamma = error_scale(D, m)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), stats
+    t0 = time.perf_counter()
+    pq = pair_quantities(means, components, gamma)
+    t1 = time.perf_counter()
+    labels, amb, evaluated = sortcluster_kernel(rt, X, means, components, previous, pq,
+                                                local_size)
     t2 = time.perf_counter()
     stats.computed = int(evaluated.sum(dtype=np.int64))
     labels = _settle(X, x_sq, means, components, labels.astype(np.int64), amb, gamma, stats)
