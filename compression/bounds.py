@@ -71,9 +71,11 @@ def pair_quantities(means: np.ndarray, components: np.ndarray, gamma: float) -> 
     proj = P - own[None, :, :]                                       # U_j delta_ij
     a = np.maximum(dsq - np.einsum("ijl,ijl->ij", proj, proj), 0.0)
     np.fill_diagonal(a, 0.0)
-    C = (flat @ flat.T).reshape(k, m, k, m).transpose(2, 0, 1, 3)   # [i, j, l, l'] = u_jl . u_il'
-    # U_i delta_ij = own[i] - P[j, i]; (U_i U_j^T proj)_q = sum_l C[i, j, l, q] proj_l
-    g = (own[:, None, :] - P.transpose(1, 0, 2)) - np.einsum("ijlq,ijl->ijq", C, proj)
+    G = (flat @ flat.T).reshape(k, m, k, m)                          # [i, q, j, l] = u_iq . u_jl
+    # U_i delta_ij = own[i] - P[j, i]; (U_i U_j^T proj)_q = sum_l G[i, q, j, l] proj_l
+    g = (own[:, None, :] - P.transpose(1, 0, 2)) - np.einsum("iqjl,ijl->ijq", G, proj)
+    C = G.astype(_F32).transpose(0, 2, 3, 1)                         # [i, j, l, l'] = u_jl . u_il'
+    # (float32 first, then the strided copy: half the bytes moved)
     rn = np.sqrt(nrm)
     M = rn[:, None] + rn[None, :]
     kappa_low = _down32(np.sqrt(np.maximum(a - gamma * M ** 2, 0.0)))
@@ -83,7 +85,7 @@ def pair_quantities(means: np.ndarray, components: np.ndarray, gamma: float) -> 
         order=order,
         kappa_sorted=np.ascontiguousarray(np.take_along_axis(kappa_low, order, axis=1)),
         a=a.astype(_F32), g=np.ascontiguousarray(g, dtype=_F32),
-        C=np.ascontiguousarray(C, dtype=_F32), dmu=_up32(M), gamma=float(gamma))
+        C=np.ascontiguousarray(C), dmu=_up32(M), gamma=float(gamma))
 
 
 def point_thresholds(d_sq: np.ndarray, rho_sq: np.ndarray, coef: np.ndarray, slack_scale: np.ndarray,
