@@ -80,15 +80,18 @@ class ResidentData:
 
     @classmethod
     def of(cls, rt: Runtime, X: np.ndarray) -> "ResidentData":
-        """The resident copy of X on rt (made on first use; dropped when X is garbage)."""
+        """The resident copy of X on rt, made on first use and reused while the same array, with
+        the same contents (sum of its entries as a fingerprint), is classified on the same
+        runtime; dropped when X or rt is garbage."""
         key = (id(rt), id(X))
+        stamp = (X.shape, float(np.add.reduce(X, axis=None)))
         hit = cls._cache.get(key)
-        if hit is not None and hit[0]() is X and hit[1].n == len(X):
-            return hit[1]
-        for k in [k for k, v in cls._cache.items() if v[0]() is None]:
+        if hit is not None and hit[0]() is X and hit[1]() is rt and hit[2] == stamp:
+            return hit[3]
+        for k in [k for k, v in cls._cache.items() if v[0]() is None or v[1]() is None]:
             del cls._cache[k]
         data = cls(rt, X)
-        cls._cache[key] = (weakref.ref(X), data)
+        cls._cache[key] = (weakref.ref(X), weakref.ref(rt), stamp, data)
         return data
 
 

@@ -128,3 +128,13 @@ def test_error_constant_bounds_a_float32_distance():
         exact = rr @ rr - np.sum((U @ rr) ** 2)
         worst = max(worst, abs(float(d2) - exact) / (kappa * float(s)))
     assert worst < 1.0
+
+
+def test_resident_copy_follows_in_place_changes(rt):
+    n, D, k, m = sizes(rt)
+    X, x_sq, labels, means, comps = scenario(n, D, k, m, 5)
+    classify_sortcluster(X, x_sq, means, comps, labels, rt)      # X now resident
+    X[: n // 2] = X[n // 2: 2 * (n // 2)]                        # same array, new contents
+    x_sq = np.einsum("ij,ij->i", X, X)
+    want, _ = classify_brute(X, x_sq, means, comps)
+    np.testing.assert_array_equal(classify_sortcluster(X, x_sq, means, comps, labels, rt)[0], want)
