@@ -42,9 +42,11 @@ def compare_strategies(X: np.ndarray, n_clusters: int, n_components: int, init: 
                        max_iter: int = 100, tol: float = 1e-6) -> dict:
     """Brute force and SortCluster run in lockstep from the same seed, so each iteration's two
     classifications are timed back to back (under the same machine load) and checked equal."""
+    # Both runs get rt: brute force's classification ignores it, and the seeding (the same
+    # exact procedure in both, sort_means's Lloyd steps on the device) then costs the same.
     runs = [lpca_iterations(X, n_clusters, n_components, init, strategy, max_iter, tol,
-                            np.random.default_rng(seed), rt if strategy == "sortcluster" else None,
-                            reading) for strategy in ("brute", "sortcluster")]
+                            np.random.default_rng(seed), rt, reading)
+            for strategy in ("brute", "sortcluster")]
     out = {"brute_s": 0.0, "sortcluster_s": 0.0, "pca_s": 0.0, "computed": 0, "skipped": 0,
            "classifications": 0, "fit_s": 0.0}
     # fit_s: the SortCluster run's own time (seeding, classification, PCA, objective), taken
