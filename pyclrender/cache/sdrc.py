@@ -1,31 +1,31 @@
 """Spatial directional radiance caching (SDRC; Gassenbauer, Krivanek, Bouatouch, EGSR 2009) of
-the glossy term, batched: records placed in rounds, then directional lazy evaluation in waves.
+the glossy term, batched: records placed in rounds, then directional lazy evaluation in waves
+whose loop runs on the device (``kernels/sdrc.cl``).
 
 1. Records (position, normal, validity radius) are placed on the glossy pixels in rounds
-   (:func:`pyclrender.cache.records.place_records`). A new record at pixel q is seeded with q's own
-   lobe samples, traced from q; its radius is R = a d_min min(1, sigma_f) (sigma_f the lobe
+   (:func:`pyclrender.cache.records.place_records`). A new record at pixel q is seeded with M of
+   q's lobe samples, traced from q; its radius is R = a d_min min(1, sigma_f) (sigma_f the lobe
    width), clamped to pixel footprints and against neighbours (design notes,
    ``shared/notes/sdrc.md``). d_min is the nearest hit of the seeds and of a few probe rays in
-   the lobe widened ``probe_widening`` times (traced one bounce deep, for the distance only).
+   the lobe widened ``probe_widening`` times (one ray each: depth 0 gives the hit distance).
    Why the minimum and the probes: with the harmonic mean of the seeds alone, a record on the
    chess board whose narrow lobe missed every piece (d = inf) got the largest radius, and served
-   neighbours whose lobes do hit a piece with the black sky it saw: the board's reflections of
-   the pieces came out 40-70% too dark at every effort (a bias floor, not noise).
-2. Pixels are split into interleaved waves (by a seeded hash of the pixel index, so later waves
-   reuse what earlier ones traced). For each lobe sample w_j of a pixel and each record k with
-   positive weight whose tangent plane w_j is above, the record's stored sample nearest to w_j
-   is reused when within the tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
-   1 / (M pdf_j) the solid angle the sample stands for at the cache's directional resolution M;
-   misses are deduplicated per record in octahedral cells of size alpha_j, traced from p_k in
-   one batch (radiance_batch) and stored. With ``miss_policy="all"`` (the paper) every
-   contributing record traces its misses; with "best" (default) a direction is traced only
-   when no record holds it, in the record of largest weight.
-3. L~(w_j) = sum_k w_k L_k(w_j) / sum_k w_k over the records that gave a value;
-   L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction that no record can see is traced from
-   the pixel itself, so no pixel is left black.
+   neighbours whose lobes do hit a piece with the black sky it saw (a bias floor, not noise).
+2. A record's samples are binned in octahedral directional cells (:mod:`.sdrc_cells`), about
+   M cells to its lobe; a cell answers with the mean of its samples and is refilled until it
+   holds K. Pixels are split into interleaved waves (a seeded hash of the pixel index, so later
+   waves reuse what earlier ones traced). Per wave, kernel ``sdrc_request`` draws each pixel's N
+   lobe directions and asks, for each direction that no record answers with a full cell, for one
+   sample in the cell of its heaviest up-facing record; the host keeps the first K - count
+   requests a cell (in item order: one vectorised pass), traces them from the record
+   (radiance_batch) and adds them to the table; kernel ``sdrc_shade`` then shades the wave.
+3. L~(w_j) = sum_k w_k mean_k(w_j) / sum_k w_k over the records whose cell holds a sample;
+   L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction that no record answers is traced from the
+   pixel itself, so no pixel is left black (and a memory cap costs time, not correctness).
 
-``effort`` sets M = round(samples_per_effort * effort) (and N = oversampling * M samples per
-pixel): through alpha_j it sets the directional density, so the samples per record, of the cache.
+N (directions a pixel integrates, cheap: O(1) lookups) is decoupled from M (the cache's
+directional resolution) and K (samples a cell averages); ``effort`` sets all three
+(:meth:`SDRC.schedule`).
 """
 from __future__ import annotations
 
@@ -33,18 +33,21 @@ import time
 from typing import Optional
 
 import numpy as np
+import pyopencl as cl
 
+from ..core.launch import global_size
+from ..core.rng import split_seed
 from ..integrators.glossy import GlossyResult
 from ..integrators.glossy_methods import check_effort
 from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
 from .records import (WeightRule, check_positive, contributions, lobe_width,
                       phong_equivalent_exponent, pixel_footprint, place_records,
                       point_priorities, strongest, trace_padded)
+from .sdrc_cells import CellTable, cell_resolution, octahedral_cell
 from .sdrc_lobe import derived_seed, glossy_pixels, probe_directions, sample_lobes
-from .sdrc_ltree import LTreeStore, cell_keys, octahedral_cells
 
 MAX_SAMPLES_PER_PIXEL = 4096
-_FALLBACK_ID = 1 << 31  # ray stream ids of pixel fallbacks, apart from record ids
+_LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant per shape
 
 
 def expand_pairs(pair_pixel: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple:
@@ -72,61 +75,53 @@ class SDRC:
 
     Parameters
     ----------
-    samples_per_effort : float, default 8
-        Directional resolution M of the cache per unit of effort: the tolerance is set as if
-        each pixel drew M lobe samples, and records are seeded with M.
-    oversampling : int, default 1
-        Pixels shade with N = oversampling * M lobe samples (more directions per pixel for
-        the same tolerance; on gloss-ladder at 128 x 64 it did not pay per ray, so off).
-    tolerance : float, default 1.5
-        kappa of the angular tolerance alpha_j = kappa sqrt(Omega_j / pi), Omega_j =
-        1 / (M pdf_j).
+    cells_per_effort : float, default 2
+        M = round(cells_per_effort * effort): directional cells a lobe spans (and seeds a
+        record).
+    oversampling : int, default 8
+        N = oversampling * M lobe directions a pixel integrates.
+    samples_per_cell : float, default 1
+        K = max(1, round(samples_per_cell * sqrt(effort))): samples a cell averages before
+        it stops being refilled.
+    tolerance : float, default 1.0
+        Cell size scale: a cell spans tolerance^2 / M of the lobe's solid angle.
     radius_scale : float, default 0.5
         a in R = a d_min min(1, sigma_f).
     probe_rays : int, default 16
         Distance probes a record, in its lobe widened ``probe_widening`` times (exponent
         divided by it); 0: the seeds alone set d_min.
     probe_widening : float, default 16
-        Exponent divisor of the probe lobe (16: four times the lobe's angular width).
     r_min_px, r_max_px : float, default 0.5 and 16
-        Radius bounds in pixel footprints at the record. Below one footprint a record serves
-        only its own pixel: on sharp lobes the BRDF-aware radius is that small, and a larger
-        floor turned parallax into visible bias (Phong 1000 on gloss-ladder).
+        Radius bounds in pixel footprints at the record.
     coverage : float, default 0.5
         A pixel needs this weight sum, else a record is made there.
     normal_deg : float, default 20
         Normal deviation at which a record's weight reaches 0.
     waves : int, default 8
         Interleaved pixel subsets of the directional lazy evaluation.
-    miss_policy : {"best", "all"}, default "best"
-        "all" traces a miss in every contributing record (the paper's lazy evaluation per
-        L-tree); "best" averages the records that hold a sample within tolerance and traces
-        only where none does, in the record of largest weight (at most one ray a direction).
     max_records_per_pixel : int, default 4
-        Only the records with the largest weights at a pixel contribute (each costs lookups and
-        misses).
+        Only the records with the largest weights at a pixel contribute.
     max_samples_per_record, max_total_samples : int, optional
-        Memory caps of the L-trees (None: no cap).
-    lookup : {"device", "host"}, default "device"
-        Where the L-tree searches run: kernel ``ltree_nearest`` or a host kd-tree (same
-        results up to fp32 rounding of near ties).
+        Memory caps of the cells (None: no cap); requests beyond them are not traced, and the
+        directions they leave unanswered are traced from the pixel.
     max_depth : int
         Path length bound of the traced rays.
     """
 
     name = "sdrc"
 
-    def __init__(self, samples_per_effort: float = 8.0, oversampling: int = 1,
-                 tolerance: float = 1.5,
+    def __init__(self, cells_per_effort: float = 2.0, oversampling: int = 8,
+                 samples_per_cell: float = 1.0, tolerance: float = 1.0,
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4, miss_policy: str = "best",
+                 max_records_per_pixel: int = 4,
                  max_samples_per_record: Optional[int] = None,
-                 max_total_samples: Optional[int] = None, lookup: str = "device",
+                 max_total_samples: Optional[int] = None,
                  max_depth: int = DEFAULT_MAX_DEPTH):
-        self.samples_per_effort = samples_per_effort
+        self.cells_per_effort = cells_per_effort
         self.oversampling = oversampling
+        self.samples_per_cell = samples_per_cell
         self.tolerance = tolerance
         self.radius_scale = radius_scale
         self.probe_rays = probe_rays
@@ -137,15 +132,13 @@ class SDRC:
         self.normal_deg = normal_deg
         self.waves = waves
         self.max_records_per_pixel = max_records_per_pixel
-        self.miss_policy = miss_policy
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
-        self.lookup = lookup
         self.max_depth = max_depth
 
     def _check(self) -> None:
-        for name in ("samples_per_effort", "tolerance", "radius_scale", "probe_widening",
-                     "r_min_px", "r_max_px", "coverage", "normal_deg"):
+        for name in ("cells_per_effort", "samples_per_cell", "tolerance", "radius_scale",
+                     "probe_widening", "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             check_positive(name, getattr(self, name), integer=True)
@@ -154,35 +147,38 @@ class SDRC:
             raise ValueError(f"probe_rays must be an integer >= 0, got {self.probe_rays!r}")
         for name in ("max_samples_per_record", "max_total_samples"):
             check_positive(name, getattr(self, name), integer=True, allow_none=True)
-        if self.lookup not in ("device", "host"):
-            raise ValueError(f"lookup must be 'device' or 'host', got {self.lookup!r}")
-        if self.miss_policy not in ("best", "all"):
-            raise ValueError(f"miss_policy must be 'best' or 'all', got {self.miss_policy!r}")
         if self.r_min_px > self.r_max_px:
             raise ValueError(f"r_min_px ({self.r_min_px}) must not exceed r_max_px "
                              f"({self.r_max_px})")
 
-    def resolution(self, effort: float) -> int:
-        """M, the cache's directional resolution (seed rays per record) for ``effort``."""
-        return max(1, int(round(self.samples_per_effort * check_effort(effort))))
-
-    def samples_per_pixel(self, effort: float) -> int:
-        n = self.resolution(effort) * int(self.oversampling)
+    def schedule(self, effort: float) -> tuple:
+        """(M, N, K) for ``effort``: cells a lobe, directions a pixel, samples a cell."""
+        e = check_effort(effort)
+        m = max(1, int(round(self.cells_per_effort * e)))
+        n = m * int(self.oversampling)
         if n > MAX_SAMPLES_PER_PIXEL:
             raise ValueError(f"effort {effort!r} asks for {n} samples per pixel, more than "
                              f"{MAX_SAMPLES_PER_PIXEL}; use a smaller effort")
-        return n
+        return m, n, max(1, int(round(self.samples_per_cell * np.sqrt(e))))
+
+    def resolution(self, effort: float) -> int:
+        """M, the cache's directional resolution (cells a lobe, seeds a record)."""
+        return self.schedule(effort)[0]
+
+    def samples_per_pixel(self, effort: float) -> int:
+        """N, the lobe directions each pixel integrates."""
+        return self.schedule(effort)[1]
 
     def estimate(self, dscene, gbuf, effort: float, seed: int = 0) -> GlossyResult:
         self._check()
-        n_dirs = self.samples_per_pixel(effort)
+        m, n, k = self.schedule(effort)
         t0 = time.perf_counter()
-        run = _SDRCRun(self, dscene, gbuf, n_dirs, self.resolution(effort), seed)
+        run = _SDRCRun(self, dscene, gbuf, m, n, k, seed)
         image = run.render()
         seconds = time.perf_counter() - t0
         return GlossyResult("sdrc", image.reshape(gbuf.height, gbuf.width, 3).astype(np.float32),
                             seconds, run.rays, records=run.n_records,
-                            samples_per_record=run.store.size / max(1, run.n_records),
+                            samples_per_record=run.table.samples / max(1, run.n_records),
                             hit_rate=run.hits / max(1, run.queries),
                             peak_mem_mb=run.peak_bytes / 2 ** 20, parameters=run.parameters())
 
@@ -190,9 +186,10 @@ class SDRC:
 class _SDRCRun:
     """One estimate: the state of the cache while it is built and used."""
 
-    def __init__(self, opts: SDRC, dscene, gbuf, n_dirs: int, resolution: int, seed: int):
-        self.o, self.ds, self.g, self.n_dirs, self.seed = opts, dscene, gbuf, n_dirs, seed
-        self.m = resolution
+    def __init__(self, opts: SDRC, dscene, gbuf, m: int, n_dirs: int, k_full: int, seed: int):
+        self.o, self.ds, self.g, self.seed = opts, dscene, gbuf, seed
+        self.m, self.n_dirs, self.k_full = m, n_dirs, k_full
+        self.rt = dscene.rt
         self.scene = dscene.scene
         self.mat_records = self.scene.material_records()
         self.pixels = np.flatnonzero(glossy_pixels(self.mat_records, gbuf))
@@ -200,34 +197,39 @@ class _SDRCRun:
         self.hits = self.queries = 0
         self.peak_bytes = 0
         self.rule = WeightRule(normal_deg=opts.normal_deg)
-        self.store = LTreeStore(len(self.pixels), opts.max_samples_per_record,
-                                opts.max_total_samples,
-                                rt=dscene.rt if opts.lookup == "device" else None)
+        self.table = CellTable(self.rt, 1 << 14)
         self.traced = np.zeros(len(self.pixels), np.int64)  # rays traced per record
+        self.stored = np.zeros(len(self.pixels), np.int64)  # samples stored per record
         self.n_records = 0
-        self.traced_by = {}
+        self.traced_by = {"seed": 0, "probe": 0, "miss": 0, "fallback": 0}
+        self.rays_by = dict(self.traced_by)
         self.pairs = 0
+        self.sigma = np.array([lobe_width(mt) for mt in self.scene.materials])
+        self.n_eq = np.array([phong_equivalent_exponent(mt) for mt in self.scene.materials])
+        self.res_of_material = cell_resolution(self.n_eq, m, opts.tolerance)
+        self.rec_res = np.zeros(len(self.pixels), np.int32)
 
     def _trace(self, origins, normals, dirs, ids, samples, kind: str,
                max_depth: Optional[int] = None):
+        depth = self.o.max_depth if max_depth is None else max_depth
         L, t, rays = trace_padded(self.ds, origins, normals, dirs, ids, samples,
-                                  derived_seed(self.seed, 2), max_depth or self.o.max_depth)
+                                  derived_seed(self.seed, 2), depth)
         self.rays += rays
-        self.traced_by[kind] = self.traced_by.get(kind, 0) + len(L)
+        self.rays_by[kind] += rays
+        self.traced_by[kind] += len(L)
         return L, t
+
+    def _buf(self, a, write: bool = False):
+        mf = cl.mem_flags
+        a = np.ascontiguousarray(a)
+        return cl.Buffer(self.rt.ctx, (mf.READ_WRITE if write else mf.READ_ONLY)
+                         | mf.COPY_HOST_PTR, hostbuf=a)
 
     def render(self) -> np.ndarray:
         g, P = self.g, self.pixels
-        image = np.zeros((g.n, 3))
-        self.image = image
+        image = np.zeros((g.n, 3), np.float32)
         if len(P) == 0:
             return image
-        S = self.s = sample_lobes(self.mat_records, g, P, self.n_dirs, derived_seed(self.seed, 1))
-        local = np.searchsorted(P, S.pixel)  # sample row -> index into P
-        self.count = np.bincount(local, minlength=len(P))
-        self.start = np.cumsum(self.count) - self.count
-        self.sigma = np.array([lobe_width(m) for m in self.scene.materials])
-        self.n_eq = np.array([phong_equivalent_exponent(m) for m in self.scene.materials])
         pos = g.position[P].astype(np.float64)
         nrm = g.shading_normal[P].astype(np.float64)
         fp = pixel_footprint(self.scene.camera, g.distance[P])
@@ -235,38 +237,49 @@ class _SDRCRun:
                                        self._create, seed=derived_seed(self.seed, 3),
                                        rule=self.rule, coverage=self.o.coverage)
         rec = self.placement.point_index
-        self.rec_pos, self.rec_nrm = pos[rec], nrm[rec]
+        self.rec_pos = pos[rec]
         self.rec_ng = g.geometric_normal[P[rec]].astype(np.float64)
-        i, k, w = contributions(pos, nrm, self.rec_pos, self.rec_nrm, self.placement.radius,
+        i, k, w = contributions(pos, nrm, self.rec_pos, nrm[rec], self.placement.radius,
                                 self.rule)
         i, k, w = strongest(i, k, w, self.o.max_records_per_pixel)
+        order = np.lexsort((k, -w, i))  # heaviest record first within a pixel
+        i, k, w = i[order], k[order], w[order]
         self.pairs = len(i)
-        wave = np.floor(point_priorities(P, derived_seed(self.seed, 4)) * self.o.waves)
-        for v in range(self.o.waves):
-            sel = wave[i] == v
-            self._wave(i[sel], k[sel], w[sel], np.flatnonzero(wave == v), image)
-        return image
+        self._shade_all(i, k, w)
+        return self.d_image_host
 
     def _create(self, idx: np.ndarray) -> np.ndarray:
-        """Seed records at pixels P[idx] (ids n_records...) with those pixels' lobe samples."""
+        """Seed records at pixels P[idx] (ids n_records...) with M of those pixels' lobe samples
+        and probe their surroundings; returns their unclamped radii."""
         k = self.n_records + np.arange(len(idx))
         self.n_records += len(idx)
-        pair, row = expand_pairs(np.arange(len(idx)), self.start[idx], self.count[idx])
-        first = self.s.slot[row] < self.m  # the first M of the pixel's samples seed it
-        pair, row = pair[first], row[first]
-        rec = k[pair]
-        P = self.pixels
-        p = self.g.position[P[idx]][pair]
-        ng = self.g.geometric_normal[P[idx]][pair]
+        px = self.pixels[idx]
+        self.rec_res[k] = self.res_of_material[self.g.material[px]]
+        s = sample_lobes(self.mat_records, self.g, px, self.m, derived_seed(self.seed, 1))
+        local = np.searchsorted(px, s.pixel) if np.all(np.diff(px) > 0) else \
+            _index_of(px, s.pixel)
+        rec = k[local]
         samples = rank_within(rec)
-        L, t = self._trace(p, ng, self.s.direction[row], rec, samples, "seed")
-        self.traced[k] = np.bincount(pair, minlength=len(idx))
-        self.store.insert(rec, self.s.direction[row], L, t)
+        L, t = self._trace(self.g.position[s.pixel], self.g.geometric_normal[s.pixel],
+                           s.direction, rec, samples, "seed")
+        self.traced[k] = np.bincount(local, minlength=len(idx))
+        self._store(rec, s.direction, L)
         d_min = np.full(len(idx), np.inf)
-        np.minimum.at(d_min, pair, t)  # a miss is t = inf
+        np.minimum.at(d_min, local, t)  # a miss is t = inf
         d_min = np.minimum(d_min, self._probe_distance(idx, k))
-        sigma = np.minimum(1.0, self.sigma[self.g.material[P[idx]]])
+        sigma = np.minimum(1.0, self.sigma[self.g.material[px]])
         return self.o.radius_scale * d_min * sigma
+
+    def _store(self, rec: np.ndarray, dirs: np.ndarray, L: np.ndarray) -> None:
+        """Add samples to their records' cells as far as the memory caps allow (in order)."""
+        keep = np.ones(len(rec), bool)
+        if self.o.max_samples_per_record is not None:
+            keep &= rank_within(rec) < self.o.max_samples_per_record - self.stored[rec]
+        if self.o.max_total_samples is not None:
+            keep &= np.cumsum(keep) <= max(0, self.o.max_total_samples - self.table.samples)
+        rec, dirs, L = rec[keep], dirs[keep], L[keep]
+        self.table.add(rec, octahedral_cell(dirs, self.rec_res[rec]), L)
+        np.add.at(self.stored, rec, 1)
 
     def _probe_distance(self, idx: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Nearest hit of the probe rays of new records k at pixels P[idx] (inf: none hit)."""
@@ -281,90 +294,127 @@ class _SDRCRun:
         t = np.full(len(dirs), np.inf)
         # their own sample indices (from 2**30) keep them apart from the seeds' and misses'
         samples = (1 << 30) + np.tile(np.arange(n), len(idx))
+        # depth 0: one ray, its hit distance (what the radius needs), no light
         _, t[up] = self._trace(np.repeat(self.g.position[px], n, axis=0)[up], ng[up], dirs[up],
-                               np.repeat(k, n)[up], samples[up], "probe", max_depth=1)
+                               np.repeat(k, n)[up], samples[up], "probe", max_depth=0)
         return t.reshape(len(idx), n).min(axis=1)
 
-    def _wave(self, pi, pk, pw, wave_pixels, image) -> None:
-        """Directional lazy evaluation for the pixel-record pairs (pi, pk, pw) of one wave."""
-        S, n = self.s, self.n_dirs
-        pair, row = expand_pairs(pi, self.start, self.count)
-        k, w = pk[pair], pw[pair]
-        d = S.direction[row]
-        up = np.einsum("ij,ij->i", d, self.rec_ng[k]) > 1e-4
-        pair, row, k, w, d = pair[up], row[up], k[up], w[up], d[up]
-        alpha = np.minimum(0.5, self.o.tolerance * np.sqrt(1.0 / (self.m * S.pdf[row] * np.pi)))
-        idx, ang = self.store.nearest(k, d)
-        hit = ang <= alpha
-        value = np.zeros((len(k), 3))
-        value[hit] = self.store.radiance[idx[hit]]
-        use = hit.copy()  # the queries that give a value
-        if self.o.miss_policy == "all":
-            miss = np.flatnonzero(~hit)
-        else:  # "best": a direction no record can answer is traced in its heaviest record only
-            answered = np.bincount(row[hit], minlength=len(S.pixel)) > 0
-            order = np.lexsort((-w, row))
-            first = order[np.r_[True, row[order][1:] != row[order][:-1]]] if len(order) else order
-            miss = np.sort(first[~answered[row[first]]])
-        use[miss] = True
-        if len(miss):
-            key = cell_keys(k[miss], octahedral_cells(d[miss], alpha[miss]))
-            _, rep, inv = np.unique(key, return_index=True, return_inverse=True)
-            rep = miss[rep]
-            kr = k[rep]
-            samples = self.traced[kr] + rank_within(kr)
-            L, t = self._trace(self.rec_pos[kr], self.rec_ng[kr], d[rep], kr, samples, "miss")
-            np.add.at(self.traced, kr, 1)
-            self.store.insert(kr, d[rep], L, t)
-            value[miss] = L[inv.reshape(-1)]
-        self.hits += int(hit.sum())
-        self.queries += len(k)
-        num = np.zeros((len(S.pixel), 3))
-        den = np.zeros(len(S.pixel))
-        np.add.at(num, row[use], w[use, None] * value[use])
-        np.add.at(den, row[use], w[use])
-        self.peak_bytes = max(self.peak_bytes, self.store.nbytes() + 120 * len(k))
-        # this wave's sample rows, and those no record could look up
-        rows = np.flatnonzero(np.isin(S.pixel, self.pixels[wave_pixels]))
-        orphan = rows[den[rows] <= 0]
-        L_tilde = np.zeros((len(S.pixel), 3))
-        good = rows[den[rows] > 0]
-        L_tilde[good] = num[good] / den[good, None]
-        if len(orphan):
-            px = S.pixel[orphan]
-            L, _ = self._trace(self.g.position[px], self.g.geometric_normal[px],
-                               S.direction[orphan], _FALLBACK_ID + px, S.slot[orphan],
-                               "fallback")
-            L_tilde[orphan] = L
-        np.add.at(image, S.pixel[rows], S.weight[rows] * L_tilde[rows] / n)
+    def _shade_all(self, pi: np.ndarray, pk: np.ndarray, pw: np.ndarray) -> None:
+        g, rt, N = self.g, self.rt, self.n_dirs
+        P = self.pixels
+        lo, hi = split_seed(derived_seed(self.seed, 5))
+        gb = [self._buf(a) for a in (g.position, g.shading_normal, g.geometric_normal, g.wo,
+                                     g.material)]
+        d_rec_ng = self._buf(self.rec_ng[:self.n_records].astype(np.float32))
+        d_rec_res = self._buf(self.rec_res[:self.n_records])
+        d_image = self._buf(np.zeros((g.n, 3), np.float32), write=True)
+        d_rays = self._buf(np.zeros(g.n, np.uint32), write=True)
+        wave = np.floor(point_priorities(P, derived_seed(self.seed, 4)) * self.o.waves)
+        largest = int(np.bincount(wave.astype(np.int64), minlength=self.o.waves).max())
+        cap = global_size(largest * N, (_LAUNCH_QUANTUM,))
+        d_n = self._buf(np.zeros(1, np.int32), write=True)
+        mf = cl.mem_flags
+        d_item, d_rec, d_cell = (cl.Buffer(rt.ctx, mf.READ_WRITE, 4 * cap) for _ in range(3))
+        d_dir = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * cap)
+        d_stats = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * global_size(largest, (_LAUNCH_QUANTUM,)))
+        request = rt.kernel("sdrc.cl", "sdrc_request")
+        shade = rt.kernel("sdrc.cl", "sdrc_shade")
+        scene_args = self.ds.args()
+        for v in range(self.o.waves):
+            wl = np.flatnonzero(wave == v)  # indices into P, ascending
+            if len(wl) == 0:
+                continue
+            sel = wave[pi] == v
+            wi, wk, ww = pi[sel], pk[sel], pw[sel]
+            start = np.concatenate([[0], np.cumsum(np.bincount(np.searchsorted(wl, wi),
+                                                               minlength=len(wl)))])
+            pix = [self._buf(P[wl].astype(np.int32)), *gb, self._buf(start.astype(np.int32)),
+                   self._buf(wk.astype(np.int32)), self._buf(ww.astype(np.float32)),
+                   d_rec_ng, d_rec_res]
+            t_hi, t_lo, mask, t_sum, t_count = self.table.device_args()
+            cl.enqueue_fill_buffer(rt.queue, d_n, np.int32(0), 0, 4)
+            n_items = len(wl) * N
+            request(rt.queue, (global_size(n_items, (_LAUNCH_QUANTUM,)),), None, *scene_args,
+                    np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
+                    np.int32(self.k_full), np.uint32(lo), np.uint32(hi), d_n, d_item, d_rec,
+                    d_cell, d_dir)
+            n_req = np.empty(1, np.int32)
+            cl.enqueue_copy(rt.queue, n_req, d_n)
+            self._fill(int(n_req[0]), d_item, d_rec, d_cell, d_dir)
+            t_hi, t_lo, mask, t_sum, t_count = self.table.device_args()  # it may have grown
+            shade(rt.queue, (global_size(len(wl), (_LAUNCH_QUANTUM,)),), None, *scene_args,
+                  np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
+                  np.uint32(lo), np.uint32(hi), np.int32(self.o.max_depth), d_image, d_rays,
+                  d_stats)
+            stats = np.empty((len(wl), 3), np.int32)
+            cl.enqueue_copy(rt.queue, stats, d_stats)
+            self.queries += int(stats[:, 0].sum())
+            self.hits += int(stats[:, 1].sum())
+            self.traced_by["fallback"] += int(stats[:, 2].sum())
+            self.peak_bytes = max(self.peak_bytes, self.table.nbytes() + 24 * cap)
+        image = np.empty((g.n, 3), np.float32)
+        rays = np.empty(g.n, np.uint32)
+        cl.enqueue_copy(rt.queue, image, d_image)
+        cl.enqueue_copy(rt.queue, rays, d_rays)
+        fallback_rays = int(rays.sum(dtype=np.int64))
+        self.rays += fallback_rays
+        self.rays_by["fallback"] += fallback_rays
+        self.d_image_host = image
+
+    def _fill(self, n_req: int, d_item, d_rec, d_cell, d_dir) -> None:
+        """Trace the first K - count requests of each cell (in item order) and store them."""
+        if n_req == 0:
+            return
+        rt = self.rt
+        item = np.empty(n_req, np.int32)
+        rec = np.empty(n_req, np.int32)
+        cell = np.empty(n_req, np.uint32)
+        dirs = np.empty((n_req, 3), np.float32)
+        for a, b in ((item, d_item), (rec, d_rec), (cell, d_cell), (dirs, d_dir)):
+            cl.enqueue_copy(rt.queue, a, b)
+        order = np.argsort(item, kind="stable")  # the atomics' order is not deterministic
+        rec, cell, dirs = rec[order].astype(np.int64), cell[order], dirs[order]
+        key = (rec << 32) | cell.astype(np.int64)
+        uk, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        _, have = self.table.mean(rec[first], cell[first])
+        need = self.k_full - have[inv.reshape(-1)]
+        keep = rank_within(key) < need
+        rec, dirs = rec[keep], dirs[keep].astype(np.float64)
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        samples = self.traced[rec] + rank_within(rec)
+        L, _ = self._trace(self.rec_pos[rec], self.rec_ng[rec], dirs, rec, samples, "miss")
+        np.add.at(self.traced, rec, 1)
+        self._store(rec, dirs, L)
 
     def parameters(self) -> dict:
         per = {}
         mats = self.g.material[self.pixels] if len(self.pixels) else np.zeros(0, np.int64)
         rec_mat = mats[self.placement.point_index] if self.n_records else mats[:0]
-        alpha = np.zeros(0)
-        if hasattr(self, "s"):
-            alpha = np.minimum(0.5, self.o.tolerance * np.sqrt(1.0 / (self.m * self.s.pdf * np.pi)))
-            row_mat = self.g.material[self.s.pixel]
         for mi in np.unique(mats):
             m = self.scene.materials[mi]
             r = self.placement.radius[rec_mat == mi] if self.n_records else np.zeros(0)
-            a = alpha[row_mat == mi] if len(alpha) else alpha
+            res = int(self.res_of_material[mi])
             per[m.name] = {"lobe": m.lobe, "phong_equivalent_exponent":
                            round(phong_equivalent_exponent(m), 3),
                            "sigma_f": round(float(self.sigma[mi]), 5),
                            "radius_factor": round(self.o.radius_scale * min(1, self.sigma[mi]), 5),
                            "records": int((rec_mat == mi).sum()),
                            "mean_radius": float(r.mean()) if len(r) else 0.0,
-                           "median_tolerance_rad": float(np.median(a)) if len(a) else 0.0}
+                           "cells_per_side": res,
+                           "cell_width_rad": float(2.0 * np.sqrt(np.pi) / res)}
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
-                "tolerance": self.o.tolerance, "miss_policy": self.o.miss_policy,
-                "lookup": self.o.lookup,
+                "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
                 "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,
                 "probe_widening": self.o.probe_widening, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
                 "max_total_samples": self.o.max_total_samples,
-                "stored_samples": self.store.size, "lookups": self.queries,
-                "traced": dict(self.traced_by),
+                "stored_samples": int(self.table.samples), "cells": int(self.table.used),
+                "lookups": self.queries, "traced": dict(self.traced_by),
+                "rays_by_purpose": dict(self.rays_by),
                 "records_per_pixel": round(self.pairs / max(1, len(self.pixels)), 3),
                 "materials": per}
+
+
+def _index_of(sorted_or_not: np.ndarray, values: np.ndarray) -> np.ndarray:
+    order = np.argsort(sorted_or_not, kind="stable")
+    return order[np.searchsorted(sorted_or_not[order], values)]

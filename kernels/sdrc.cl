@@ -1,0 +1,198 @@
+/* SDRC's directional loop on the device (pyclrender/cache/sdrc.py orchestrates the waves).
+ *
+ * A record k's radiance samples live in directional cells: an octahedral map of the sphere cut
+ * into res[k] x res[k] cells (res from the record's lobe width and the cache's resolution M), one
+ * cell a (record, iu, iv) key in an open-addressing hash table (linear probing; key_hi = record + 1,
+ * 0 = empty slot; key_lo = iu << 16 | iv). A cell holds the sum of its samples' radiance and their
+ * count, and it answers with their mean. The host builds the table (it inserts the new keys of a
+ * wave, see sdrc_cells.py, which mirrors cell and hash in numpy); the device only reads it, so no
+ * 64-bit atomics are needed.
+ *
+ * Per wave:
+ *   sdrc_request  one work item per (wave pixel, lobe sample j): sample w_j (the stream the shade
+ *                 kernel repeats), find the up-facing records of the pixel; unless one of them
+ *                 holds a full cell (K samples) for w_j, emit a request for a new sample in the
+ *                 cell of the heaviest up-facing record (compacted with an atomic counter; the host
+ *                 sorts by item id, so the order of the atomics does not matter);
+ *   sdrc_cells_add scatter the wave's new samples into the table (one work item a slot);
+ *   sdrc_shade    one work item per wave pixel: L~(w_j) = sum_k w_k mean_k(cell of w_j) / sum w_k
+ *                 over the records whose cell holds a sample; a direction no record answers is
+ *                 traced from the pixel itself (so no pixel is left black);
+ *                 L_o = 1/N sum_j f cos L~(w_j) / pdf_j.
+ * Streams: lobe samples (seed, pixel, PURPOSE_SDRC_DIR, j), fallbacks (seed, pixel,
+ * PURPOSE_SDRC_FALLBACK, j): results depend on the seed only, not on batch or work-group size. */
+#include "pathtrace.h"
+
+#define PURPOSE_SDRC_DIR 5u
+#define PURPOSE_SDRC_FALLBACK 6u
+#define SDRC_MAX_PROBES 4096
+
+inline uint sdrc_hash(uint hi, uint lo)
+{
+    uint h = hi * 0x9E3779B1u ^ (lo + 0x7F4A7C15u + (hi << 6) + (hi >> 2));
+    h ^= h >> 16; h *= 0x85EBCA6Bu; h ^= h >> 13; h *= 0xC2B2AE35u; h ^= h >> 16;
+    return h;
+}
+
+/* Octahedral cell (iu << 16 | iv) of unit direction d in a res x res grid. */
+inline uint sdrc_cell(float3 d, int res)
+{
+    const float s = fabs(d.x) + fabs(d.y) + fabs(d.z);
+    float u = d.x / s, v = d.y / s;
+    if (d.z < 0.0f) {
+        const float uu = (1.0f - fabs(v)) * (u >= 0.0f ? 1.0f : -1.0f);
+        const float vv = (1.0f - fabs(u)) * (v >= 0.0f ? 1.0f : -1.0f);
+        u = uu; v = vv;
+    }
+    const int iu = clamp((int)floor((u + 1.0f) * 0.5f * (float)res), 0, res - 1);
+    const int iv = clamp((int)floor((v + 1.0f) * 0.5f * (float)res), 0, res - 1);
+    return ((uint)iu << 16) | (uint)iv;
+}
+
+/* Slot of key (hi, lo), or -1 when absent. mask = capacity - 1 (a power of two). */
+inline int sdrc_find(__global const uint *key_hi, __global const uint *key_lo, uint mask,
+                     uint hi, uint lo)
+{
+    uint s = sdrc_hash(hi, lo) & mask;
+    for (int p = 0; p < SDRC_MAX_PROBES; ++p) {
+        const uint h = key_hi[s];
+        if (h == 0u) return -1;
+        if (h == hi && key_lo[s] == lo) return (int)s;
+        s = (s + 1u) & mask;
+    }
+    return -1;
+}
+
+/* Lobe sample j of the pixel: world direction, weight f cos / pdf; false when it is dropped
+ * (below the shading or geometric surface, zero pdf). Same draws as glossy_mc's, other purpose. */
+inline int sdrc_lobe_sample(const Material *m, frame_t f, float3 wo, float3 gn, uint pixel,
+                            uint j, uint seed_lo, uint seed_hi, float3 *dir, float3 *weight)
+{
+    rng_t r = rng_make(seed_lo, seed_hi, pixel, PURPOSE_SDRC_DIR, j);
+    float pdf;
+    const float3 wi = sample_direction(bsdf_lobe_kind(m), rng_next2(&r), wo, bsdf_lobe_param(m),
+                                       &pdf);
+    if (!(pdf > 0.0f) || wi.z <= 0.0f) return 0;
+    const float3 d = frame_to_world(f, wi);
+    if (dot(d, gn) <= 0.0f) return 0;
+    *dir = d;
+    *weight = bsdf_glossy(m, wi, wo) * (wi.z / pdf);
+    return 1;
+}
+
+#define SDRC_PIXEL_PARAMS \
+    __global const int *wave_pixel, __global const float *pos, __global const float *ns, \
+    __global const float *ng, __global const float *wo_world, __global const int *material, \
+    __global const int *pair_start, __global const int *pair_rec, __global const float *pair_w, \
+    __global const float *rec_ng, __global const int *rec_res, \
+    __global const uint *key_hi, __global const uint *key_lo, const uint mask
+
+__kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_PIXEL_PARAMS,
+                           __global const float *cell_sum, __global const int *cell_count,
+                           const int k_full, const uint seed_lo, const uint seed_hi,
+                           __global int *n_out, __global int *out_item, __global int *out_rec,
+                           __global uint *out_cell, __global float *out_dir)
+{
+    const int item = get_global_id(0);
+    if (item >= n_wave * n_dirs) return;
+    SCENE_MAKE(S);
+    const int w = item / n_dirs, j = item % n_dirs;
+    const int px = wave_pixel[w];
+    const int mi = material[px];
+    if (mi < 0 || S.materials[mi].lobe == LOBE_NONE) return;
+    const Material m = S.materials[mi];
+    const frame_t f = frame_from_normal(vload3(px, ns));
+    const float3 wo = frame_to_local(f, vload3(px, wo_world));
+    if (wo.z <= 0.0f) return;
+    float3 d, wt;
+    if (!sdrc_lobe_sample(&m, f, wo, vload3(px, ng), (uint)px, (uint)j, seed_lo, seed_hi, &d, &wt))
+        return;
+    int best = -1;
+    uint best_cell = 0u;
+    for (int p = pair_start[w]; p < pair_start[w + 1]; ++p) {  /* heaviest first */
+        const int k = pair_rec[p];
+        if (dot(d, vload3(k, rec_ng)) <= 1e-4f) continue;
+        const uint c = sdrc_cell(d, rec_res[k]);
+        const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, c);
+        if (s >= 0 && cell_count[s] >= k_full) return;  /* a full cell answers: nothing to do */
+        if (best < 0) { best = k; best_cell = c; }
+    }
+    if (best < 0) return;   /* no record sees w_j: the shade kernel traces it from the pixel */
+    const int o = atomic_inc(n_out);
+    out_item[o] = item;
+    out_rec[o] = best;
+    out_cell[o] = best_cell;
+    vstore3(d, o, out_dir);
+}
+
+/* Add n new (slot, key, radiance sum, count) entries; every slot appears once. */
+__kernel void sdrc_cells_add(const int n, __global const int *slot, __global const uint *hi,
+                             __global const uint *lo, __global const float *add_sum,
+                             __global const int *add_count, __global uint *key_hi,
+                             __global uint *key_lo, __global float *cell_sum,
+                             __global int *cell_count)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const int s = slot[i];
+    key_hi[s] = hi[i];
+    key_lo[s] = lo[i];
+    vstore3(vload3(s, cell_sum) + vload3(i, add_sum), s, cell_sum);
+    cell_count[s] += add_count[i];
+}
+
+__kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_PIXEL_PARAMS,
+                         __global const float *cell_sum, __global const int *cell_count,
+                         const uint seed_lo, const uint seed_hi, const int max_depth,
+                         __global float *out, __global uint *rays, __global int *stats)
+{
+    const int w = get_global_id(0);
+    if (w >= n_wave) return;
+    SCENE_MAKE(S);
+    const int px = wave_pixel[w];
+    float3 acc = (float3)(0.0f);
+    uint n_rays = 0;
+    int lookups = 0, answered = 0, fallbacks = 0;
+    const int mi = material[px];
+    if (mi >= 0 && S.materials[mi].lobe != LOBE_NONE) {
+        const Material m = S.materials[mi];
+        const float3 p = vload3(px, pos), gn = vload3(px, ng);
+        const frame_t f = frame_from_normal(vload3(px, ns));
+        const float3 wo = frame_to_local(f, vload3(px, wo_world));
+        const float scale = S.eps * (1.0f + fmax(fabs(p.x), fmax(fabs(p.y), fabs(p.z))));
+        for (int j = 0; j < n_dirs && wo.z > 0.0f; ++j) {
+            float3 d, wt;
+            if (!sdrc_lobe_sample(&m, f, wo, gn, (uint)px, (uint)j, seed_lo, seed_hi, &d, &wt))
+                continue;
+            float3 num = (float3)(0.0f);
+            float den = 0.0f;
+            for (int q = pair_start[w]; q < pair_start[w + 1]; ++q) {
+                const int k = pair_rec[q];
+                if (dot(d, vload3(k, rec_ng)) <= 1e-4f) continue;
+                ++lookups;
+                const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u,
+                                        sdrc_cell(d, rec_res[k]));
+                if (s < 0 || cell_count[s] <= 0) continue;
+                ++answered;
+                const float wk = pair_w[q];
+                num += wk * vload3(s, cell_sum) / (float)cell_count[s];
+                den += wk;
+            }
+            float3 L;
+            if (den > 0.0f) {
+                L = num / den;
+            } else {
+                rng_t r = rng_make(seed_lo, seed_hi, (uint)px, PURPOSE_SDRC_FALLBACK, (uint)j);
+                const pt_sample_t ps = pt_trace(&S, p + scale * gn, d, &r, max_depth, &n_rays);
+                L = ps.direct + ps.indirect;
+                ++fallbacks;
+            }
+            acc += wt * L;
+        }
+    }
+    vstore3(n_dirs > 0 ? acc / (float)n_dirs : acc, px, out);
+    rays[px] = n_rays;
+    stats[3 * w] = lookups;
+    stats[3 * w + 1] = answered;
+    stats[3 * w + 2] = fallbacks;
+}
