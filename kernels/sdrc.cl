@@ -196,3 +196,24 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
     stats[3 * w + 1] = answered;
     stats[3 * w + 2] = fallbacks;
 }
+
+/* The lookup alone, for tests and tools: cell, slot (-1: absent), mean and count of the cell of
+ * direction q_dir[i] in record q_rec[i]. */
+__kernel void sdrc_lookup(const int n, __global const int *q_rec, __global const float *q_dir,
+                          __global const int *rec_res, __global const uint *key_hi,
+                          __global const uint *key_lo, const uint mask,
+                          __global const float *cell_sum, __global const int *cell_count,
+                          __global uint *cell, __global int *slot, __global float *mean,
+                          __global int *count)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const int k = q_rec[i];
+    const uint c = sdrc_cell(vload3(i, q_dir), rec_res[k]);
+    const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, c);
+    const int cnt = s >= 0 ? cell_count[s] : 0;
+    cell[i] = c;
+    slot[i] = s;
+    count[i] = cnt;
+    vstore3(cnt > 0 ? vload3(s, cell_sum) / (float)cnt : (float3)(0.0f), i, mean);
+}

@@ -28,9 +28,9 @@ def _tiny(rt):
     """Arguments small enough for Oclgrind (a few dozen work items; MC only there: the caches'
     kernels have their own Oclgrind tests)."""
     if rt.oclgrind:
-        return {"size": 8, "budgets": [0.05], "reference_rays": 4, "reference_spp": 1,
+        return {"width": 8, "budgets": [0.05], "reference_rays": 4, "reference_spp": 1,
                 "methods": ("mc", *[m for m in PLANNED_METHODS if m not in REGISTRY])}
-    return {"size": 16, "budgets": [0.05, 0.1], "reference_rays": 64, "reference_spp": 2,
+    return {"width": 16, "budgets": [0.05, 0.1], "reference_rays": 64, "reference_spp": 2,
             "methods": PLANNED_METHODS}
 
 
@@ -45,7 +45,7 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     a = _tiny(rt)
     messages = []
     rows = bench_glossy(rt, "gloss-ladder", a["budgets"], tmp_path / "out",
-                        methods=a["methods"], size=a["size"], seed=1,
+                        methods=a["methods"], width=a["width"], seed=1,
                         progress=messages.append, cache_dir=tmp_path / "cache",
                         reference_rays=a["reference_rays"], reference_spp=a["reference_spp"])
     ran = [m for m in a["methods"] if m in REGISTRY]
@@ -78,15 +78,31 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     mat = gbuf.material.reshape(G.shape[:2])
     mask = (mat >= 0) & lobed[np.maximum(mat, 0)]
     eps_g, eps_b = 1e-2 * G[mask].mean() ** 2, 1e-2 * B[mask].mean() ** 2
+    # the reference's own noise (from its two halves) is subtracted from every error
+    floor_g = summary["reference"]["noise_floor_relmse_glossy"]
+    floor_b = summary["reference"]["noise_floor_relmse_beauty"]
+    assert summary["noise_subtracted"] and floor_g > 0 and floor_b > 0
     for r in rows:
         layers, meta = read_exr(out / f"{r['method']}_{r['budget_s']:g}.exr")
         x = layers["glossy"].astype(np.float64)
-        assert r["relmse_glossy"] == pytest.approx(
-            np.mean((x[mask] - G[mask]) ** 2 / (G[mask] ** 2 + eps_g)), rel=1e-4)
-        assert r["rmse_glossy"] == pytest.approx(np.sqrt(np.mean((x[mask] - G[mask]) ** 2)),
-                                                 rel=1e-4)
+        raw = np.mean((x[mask] - G[mask]) ** 2 / (G[mask] ** 2 + eps_g))
+        assert r["relmse_glossy"] == pytest.approx(raw - floor_g, rel=1e-4, abs=1e-6 * raw)
+        raw_rmse = np.sqrt(np.mean((x[mask] - G[mask]) ** 2))
+        assert 0 <= r["rmse_glossy"] < raw_rmse
         assert r["relmse_beauty"] == pytest.approx(  # beauty differs by the glossy term only
-            np.mean((x[mask] - G[mask]) ** 2 / (B[mask] ** 2 + eps_b)), rel=1e-3)
+            np.mean((x[mask] - G[mask]) ** 2 / (B[mask] ** 2 + eps_b)) - floor_b, rel=1e-3,
+            abs=1e-6 * raw)
+        assert r["width"] == G.shape[1]
+        assert r["seconds_per_ray"] == pytest.approx(r["time_s"] / r["rays"])
+        if r["method"] == "mc":
+            assert r["records_per_pixel"] == 0
+        if r["method"] == "sdrc":
+            assert r["records_per_pixel"] > 0
+            by = next(x for x in summary["runs"] if x["method"] == "sdrc")["parameters"]
+            assert set(by["rays_by_purpose"]) == {"seed", "probe", "miss", "fallback"}
+    top_mc = max((r for r in rows if r["method"] == "mc"), key=lambda r: r["budget_s"])
+    if top_mc["relmse_glossy"] > 0:  # MC is its own yardstick: one effective sample a path
+        assert top_mc["effective_samples_per_path"] == pytest.approx(1.0)
         assert meta["method"] == r["method"] and json.loads(meta["parameters"])
         if r["method"] == "mc":
             assert int(meta["param.rays_per_point"]) >= 1
@@ -99,7 +115,7 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
 
     # a second run reuses the cached reference: nothing recomputed
     bench_glossy(rt, "gloss-ladder", a["budgets"][:1], tmp_path / "again", methods=["mc"],
-                 size=a["size"], seed=1, cache_dir=tmp_path / "cache",
+                 width=a["width"], seed=1, cache_dir=tmp_path / "cache",
                  reference_rays=a["reference_rays"], reference_spp=a["reference_spp"])
     again = json.loads((tmp_path / "again" / "summary.json").read_text())["reference"]
     assert again["computed_rays_per_point"] == 0 and again["computed_spp"] == 0
@@ -184,7 +200,7 @@ def test_harness_reports_an_unregistered_method_as_skipped(rt, tmp_path, monkeyp
         pytest.skip("the harness on Oclgrind is covered above; this is bookkeeping")
     monkeypatch.delitem(REGISTRY, "sdrc", raising=False)
     messages = []
-    rows = bench_glossy(rt, "gloss-ladder", [0.05], tmp_path, methods=["mc", "sdrc"], size=8,
+    rows = bench_glossy(rt, "gloss-ladder", [0.05], tmp_path, methods=["mc", "sdrc"], width=8,
                         progress=messages.append, cache_dir=tmp_path / "c", reference_rays=8,
                         reference_spp=1)
     assert [r["method"] for r in rows] == ["mc"]
@@ -195,8 +211,8 @@ def test_harness_reports_an_unregistered_method_as_skipped(rt, tmp_path, monkeyp
 
 def test_bad_sizes_are_refused(tmp_path):
     for size in (0, 3, 5000, 2.5):
-        with pytest.raises(ValueError, match="size"):
-            bench_glossy(None, "chess", [1], tmp_path, size=size, methods=["mc"])
+        with pytest.raises(ValueError, match="width"):
+            bench_glossy(None, "chess", [1], tmp_path, width=size, methods=["mc"])
 
 
 def test_calibration_predicts_the_effort_of_a_linear_cost():
@@ -252,7 +268,7 @@ def _cli(argv):
 @pytest.mark.parametrize("argv,what", [
     (["--budgets", "0"], "--budgets"), (["--budgets", "1,x"], "--budgets"),
     (["--budgets", "-2"], "--budgets"), (["--methods", "mc,foo"], "--methods"),
-    (["--size", "1"], "--size"), (["--seed", "-1"], "--seed"),
+    (["--width", "1"], "--width"), (["--size", "1"], "--width"), (["--seed", "-1"], "--seed"),
     (["--reference-rays", "1"], "--reference-rays")])
 def test_cli_refuses_bad_input_before_opening_a_device(argv, what):
     with pytest.raises(UsageError, match=what):
@@ -267,7 +283,7 @@ def test_cli_refuses_an_unknown_scene():
 def test_cli_runs_and_prints_the_table(tmp_path, capsys):
     if not any(is_pocl(d) for d in all_devices()):
         pytest.skip("the CLI run uses PoCL")
-    rc = _cli(["glossy", "gloss-ladder", "--size", "12", "--budgets", "0.05", "--methods", "mc",
+    rc = _cli(["glossy", "gloss-ladder", "--width", "12", "--budgets", "0.05", "--methods", "mc",
                "--out", str(tmp_path / "o"), "--cache", str(tmp_path / "c"),
                "--reference-rays", "16", "--device", "pocl", "--quiet"])
     assert rc == 0

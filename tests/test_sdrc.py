@@ -1,16 +1,17 @@
-"""SDRC: L-tree lookups against brute force, caps, the lobe samples against the MC kernel, the
-distance probes, a furnace through the estimator, convergence along the effort ladder, the chess
-board's reflections of the pieces (the parallax bias of issue 4), a tiny memory cap, corners, no
-black pixels, determinism and bad input."""
+"""SDRC: the directional cells (hash, octahedral map, lookup kernel) against brute force and a
+host reference, caps, the lobe samples against the MC kernel, the distance probes (one ray each),
+a furnace through the estimator, convergence along the effort ladder, the chess board's
+reflections of the pieces (the parallax bias of issue 4), a tiny memory cap, the hand-over to MC,
+corners, no black pixels, determinism and bad input."""
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from pyclrender.cache.sdrc import SDRC, expand_pairs, rank_within
+from pyclrender.cache.sdrc_cells import (CellTable, cell_resolution, lookup_device,
+                                         octahedral_cell)
 from pyclrender.cache.sdrc_lobe import glossy_pixels, probe_directions, sample_lobes
-from pyclrender.cache.sdrc_ltree import (LTreeStore, chord_to_angle, nearest_device,
-                                         nearest_kdtree, octahedral_cells)
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer, glossy_mc, radiance_batch
@@ -21,84 +22,92 @@ from pyclrender.scene.builder import SceneBuilder
 from pyclrender.scene.camera import Camera
 from pyclrender.scene.shapes import cube, sphere
 
+CACHE_ONLY = {"handover_pixels_per_record": 0.0}  # exercise the cache on every material
+
 
 def unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def test_ltree_lookups_equal_brute_force_nearest_direction(rng):
-    n_rec = 7
-    store = LTreeStore(n_rec + 1)  # the last record stays empty
-    for _ in range(3):  # several insertions, as the waves do
-        rec = rng.integers(0, n_rec, 400)
-        store.insert(rec, unit(rng.normal(size=(400, 3))), rng.uniform(size=(400, 3)),
-                     rng.uniform(1, 2, 400))
-    q_rec = rng.integers(0, n_rec + 1, 2000)
-    q_dir = unit(rng.normal(size=(2000, 3)))
-    q_dir[:50] = store.direction[store.record == q_rec[0]][0]  # exact hits
-    q_rec[:50] = q_rec[0]
-    idx, ang = store.nearest(q_rec, q_dir)
-    cos = q_dir @ store.direction.T
-    cos[store.record[None, :] != q_rec[:, None]] = -np.inf
-    want = np.argmax(cos, axis=1)
-    has = q_rec < n_rec
-    np.testing.assert_array_equal(idx[has], want[has])
-    np.testing.assert_allclose(ang[has], np.arccos(np.clip(cos[has, want[has]], -1, 1)),
-                               atol=2e-6)
-    assert np.all(idx[~has] == -1) and np.all(np.isinf(ang[~has]))
-    assert np.all(ang[:50] < 1e-6)
-    assert chord_to_angle(2.0) == pytest.approx(np.pi)
+def _filled_table(rt, rng, n_rec, n_samples, batches=3):
+    """A table filled in several batches (as the waves do), with the samples kept for
+    reference: (table, per-record resolution, records, directions, radiance)."""
+    res = rng.integers(1, 60, n_rec).astype(np.int32)
+    res[0] = 1  # one cell for the whole sphere
+    table = CellTable(rt, 16)  # small: it must grow while filled
+    recs, dirs, rads = [], [], []
+    for _ in range(batches):
+        r = rng.integers(0, n_rec - 1, n_samples)  # the last record stays empty
+        d = unit(rng.normal(size=(n_samples, 3))).astype(np.float32)
+        L = rng.uniform(0, 2, (n_samples, 3)).astype(np.float32)
+        table.add(r, octahedral_cell(d, res[r]), L)
+        recs.append(r), dirs.append(d), rads.append(L)
+    return table, res, np.concatenate(recs), np.concatenate(dirs), np.concatenate(rads)
 
 
-def test_ltree_nearest_kernel_equals_brute_force_on_every_device(rt, rng):
-    n_rec, n_q = (6, 150) if rt.oclgrind else (40, 20000)
-    counts = rng.integers(0, 40, n_rec)
-    counts[1] = 0  # an empty record
-    rec = np.repeat(np.arange(n_rec), counts)
-    dirs = unit(rng.normal(size=(len(rec), 3))).astype(np.float32)
-    offset = np.concatenate([[0], np.cumsum(counts)])
-    q_rec = rng.integers(0, n_rec, n_q)
+def test_cell_means_on_the_device_equal_a_host_reference(rt, rng):
+    n_rec, n = (5, 40) if rt.oclgrind else (50, 3000)
+    table, res, rec, d, L = _filled_table(rt, rng, n_rec, n)
+    assert table.capacity >= table.used / 0.5 and table.samples == len(rec)
+    hi, lo, sums, counts = table.download()
+    np.testing.assert_array_equal(hi, table.key_hi)
+    np.testing.assert_array_equal(lo, table.key_lo)
+    np.testing.assert_array_equal(counts, table.count)
+    np.testing.assert_allclose(sums, table.sum, rtol=1e-5, atol=1e-5)
+    # reference: group the samples by (record, cell) with numpy, no hash table
+    key = (rec.astype(np.int64) << 32) | octahedral_cell(d, res[rec]).astype(np.int64)
+    uk, inv = np.unique(key, return_inverse=True)
+    inv = inv.reshape(-1)
+    want_n = np.bincount(inv)
+    want_mean = np.stack([np.bincount(inv, L[:, c].astype(np.float64)) for c in range(3)], 1) \
+        / want_n[:, None]
+    assert table.used == len(uk) == int((hi != 0).sum())
+    mean, cnt = table.mean(uk >> 32, uk & 0xFFFFFFFF)
+    np.testing.assert_array_equal(cnt, want_n)
+    np.testing.assert_allclose(mean, want_mean, rtol=1e-5, atol=1e-6)
+
+
+def test_cell_lookup_kernel_equals_brute_force_nearest_cell_search(rt, rng):
+    """For each query the kernel's cell is the octahedral cell the numpy mirror computes, and
+    its slot is the one entry of the table holding (record, cell), found by scanning every
+    entry; absent cells and the empty record give slot -1; any work-group size."""
+    n_rec, n, n_q = (5, 40, 60) if rt.oclgrind else (50, 3000, 20000)
+    table, res, rec, d, _ = _filled_table(rt, rng, n_rec, n)
+    q_rec = rng.integers(0, n_rec, n_q).astype(np.int32)
     q_dir = unit(rng.normal(size=(n_q, 3))).astype(np.float32)
-    idx, ang = nearest_device(rt, offset, dirs, q_rec, q_dir)
-    d64 = dirs.astype(np.float64)
-    chord2 = ((q_dir.astype(np.float64)[:, None] - d64[None]) ** 2).sum(-1)
-    chord2[rec[None, :] != q_rec[:, None]] = np.inf
-    want = np.argmin(chord2, axis=1)
-    has = counts[q_rec] > 0
-    assert np.all(idx[~has] == -1) and np.all(np.isinf(ang[~has]))
-    got_c2 = chord2[np.flatnonzero(has), idx[has]]
-    best_c2 = chord2[np.flatnonzero(has), want[has]]
-    np.testing.assert_allclose(got_c2, best_c2, atol=2e-6)  # fp32: equal up to near ties
-    assert np.mean(idx[has] == want[has]) > 0.999
-    np.testing.assert_allclose(ang[has], chord_to_angle(np.sqrt(best_c2)), atol=2e-3)
-    # the same on the host kd-tree, any work-group size, and an empty batch is a no-op
-    h_idx, _ = nearest_kdtree(rec, dirs, q_rec, q_dir)
-    assert np.mean(h_idx == idx) > 0.999
-    np.testing.assert_array_equal(nearest_device(rt, offset, dirs, q_rec, q_dir, 1)[0], idx)
-    assert len(nearest_device(rt, offset, dirs, q_rec[:0], q_dir[:0])[0]) == 0
-
-
-def test_ltree_caps_are_kept_in_order():
-    store = LTreeStore(3, max_per_record=2, max_total=5)
-    d = unit(np.ones((6, 3)))
-    kept = store.insert([0, 0, 0, 1, 2, 1], d, np.ones((6, 3)), np.ones(6))
-    np.testing.assert_array_equal(kept, [True, True, False, True, True, True])
-    kept = store.insert([2, 2, 1], d[:3], np.ones((3, 3)), np.ones(3))
-    assert store.size == 5 and not kept.any()
-    np.testing.assert_array_equal(store.count, [2, 2, 1])
+    q_rec[:10], q_dir[:10] = rec[:10], d[:10]  # stored directions: their cells exist
+    cell, slot, mean, count = lookup_device(table, res, q_rec, q_dir)
+    host_cell = octahedral_cell(q_dir, res[q_rec])
+    assert np.mean(cell == host_cell) > 0.999  # fp32 on both; at most rare boundary ties
+    live = np.flatnonzero(table.key_hi)
+    match = (table.key_hi[live][None] == (q_rec[:, None] + 1).astype(np.uint32)) & (
+        table.key_lo[live][None] == cell[:, None])
+    found = match.any(axis=1)
+    want = np.where(found, live[np.argmax(match, axis=1)], -1)
+    np.testing.assert_array_equal(slot, want)
+    assert found[:10].all() and not found[q_rec == n_rec - 1].any()
+    np.testing.assert_array_equal(count[found], table.count[slot[found]])
+    np.testing.assert_allclose(mean[found], table.sum[slot[found]]
+                               / table.count[slot[found]][:, None], rtol=1e-5, atol=1e-6)
+    assert np.all(mean[~found] == 0) and np.all(count[~found] == 0)
+    np.testing.assert_array_equal(lookup_device(table, res, q_rec, q_dir, local_size=1)[1], slot)
+    assert len(lookup_device(table, res, q_rec[:0], q_dir[:0])[0]) == 0
 
 
 def test_octahedral_cells_group_only_close_directions(rng):
     d = unit(rng.normal(size=(20000, 3)))
-    alpha = np.full(len(d), 0.1)
-    cells = octahedral_cells(d, alpha)
-    _, inv = np.unique(cells, axis=0, return_inverse=True)
+    res = cell_resolution(np.array([30.0]), 4, 1.0)[0]
+    cells = octahedral_cell(d, res)
+    _, inv = np.unique(cells, return_inverse=True)
     inv = inv.reshape(-1)
     first = np.zeros(inv.max() + 1, np.int64)
     first[inv[::-1]] = np.arange(len(d))[::-1]
     spread = np.arccos(np.clip(np.einsum("ij,ij->i", d, d[first[inv]]), -1, 1))
-    assert spread.max() < 2.5 * 0.1  # a cell spans about alpha (the map stretches by <= ~2)
-    assert np.array_equal(octahedral_cells(d[:10], alpha[:10]), cells[:10])
+    width = 2 * np.sqrt(np.pi) / res  # about the angle a cell spans
+    assert spread.max() < 2.5 * width  # the map stretches by at most about 2
+    # sharper lobes and more cells a lobe give finer cells
+    r = cell_resolution(np.array([10.0, 100.0, 1000.0]), 4, 1.0)
+    assert r[0] < r[1] < r[2] and cell_resolution(np.array([100.0]), 16, 1.0)[0] > r[1]
 
 
 def test_expand_pairs_and_ranks():
@@ -179,13 +188,14 @@ def test_furnace_through_sdrc_and_mc(rt, material):
     ds = DeviceScene(rt, scene)
     g = compute_gbuffer(ds)
     on, want = furnace_expectation(scene, material, g)
-    sd = SDRC().estimate(ds, g, 0.5 if rt.oclgrind else 4, seed=2).image.reshape(-1, 3)
+    r = SDRC(**CACHE_ONLY).estimate(ds, g, 0.5 if rt.oclgrind else 4, seed=2)
+    sd = r.image.reshape(-1, 3)
     assert np.all(np.isfinite(sd)) and sd.min() >= 0
+    assert r.parameters["traced"]["miss"] > 0 and "mc" not in r.parameters["traced"]
     if rt.oclgrind:
         return
-    # the paper's policy (a miss traced in every record) through the same furnace
-    sd_all = SDRC(miss_policy="all").estimate(ds, g, 4, seed=2).image.reshape(-1, 3)
-    assert sd_all[on, 0].mean() == pytest.approx(want[on].mean(), rel=0.03)
+    # the cache answered nearly every direction (few traced from the pixel itself)
+    assert r.parameters["traced"]["fallback"] < 0.01 * on.sum() * SDRC().samples_per_pixel(4)
     mc = glossy_mc(ds, g, 256, seed=1).image.reshape(-1, 3)
     assert on.sum() > 100
     # MC first: the box is a furnace to within the ball's share of the walls' view (< 2%)
@@ -226,21 +236,28 @@ def test_sdrc_converges_along_the_effort_ladder_and_never_leaves_black_pixels(rt
     mask = ref.mean(1) > 1e-4
     errs, results = [], []
     for effort in (0.5, 2, 8):
-        r = SDRC().estimate(ds, g, effort, seed=3)
+        r = SDRC(**CACHE_ONLY).estimate(ds, g, effort, seed=3)
         errs.append(relmse(r.image, ref, mask))
         results.append(r)
         img = r.image.reshape(-1, 3)
         assert np.all(np.isfinite(img)) and img.min() >= 0
+        # against MC that traces as many paths a glossy pixel as the cache did
+        paths = sum(v for k, v in r.parameters["traced"].items() if k != "probe")
+        n_mc = max(1, int(np.ceil(paths / glossy_pixels(scene.material_records(), g).sum())))
         assert black_pixels(img, ref, mask, bright_ok=effort < 2) <= black_pixels(
-            glossy_mc(ds, g, SDRC().samples_per_pixel(effort), seed=3).image, ref, mask) + 1
+            glossy_mc(ds, g, n_mc, seed=3).image, ref, mask) + 1
     assert errs[1] < 0.7 * errs[0] and errs[2] < 0.7 * errs[1], errs
     assert results[2].samples_per_record > 2 * results[0].samples_per_record
     assert results[2].rays > results[0].rays and results[0].records > 0
     p = results[1].parameters
     assert set(p["materials"]) == {m.name for m in scene.materials if m.lobe != "none"}
     assert p["materials"]["phong-1000"]["sigma_f"] < p["materials"]["phong-10"]["sigma_f"]
-    tol = [p["materials"][f"phong-{n}"]["median_tolerance_rad"] for n in (10, 100, 1000)]
-    assert tol[0] > tol[1] > tol[2] > 0  # sharper lobes, tighter tolerances
+    tol = [p["materials"][f"phong-{n}"]["cell_width_rad"] for n in (10, 100, 1000)]
+    assert tol[0] > tol[1] > tol[2] > 0  # sharper lobes, finer cells
+    m, n, k = SDRC().schedule(8)
+    assert n > m and k > 1  # many directions a pixel, several samples a cell
+    assert [SDRC().schedule(e) for e in (0.5, 2, 8)] == sorted(
+        SDRC().schedule(e) for e in (0.5, 2, 8))
 
 
 def test_sdrc_reflections_of_the_chess_pieces_in_the_board_are_not_darkened(rt):
@@ -259,8 +276,10 @@ def test_sdrc_reflections_of_the_chess_pieces_in_the_board_are_not_darkened(rt):
     board = np.isin(g.material, [names.index("board-light"), names.index("board-dark")])
     assert board.sum() > 200
     want = ref.reshape(-1, 3)[board].mean()
-    r = SDRC().estimate(ds, g, 8, seed=1)
+    r = SDRC(**CACHE_ONLY).estimate(ds, g, 8, seed=1)
+    # probes at depth 0: one ray each, for their hit distance
     assert r.parameters["traced"]["probe"] > 0
+    assert r.parameters["rays_by_purpose"]["probe"] == r.parameters["traced"]["probe"]
     got = r.image.reshape(-1, 3)[board].mean()
     assert 0.85 < got / want < 1.15, got / want
     # MC at the same samples per pixel passes the same bound: the bound is not below the noise
@@ -273,14 +292,16 @@ def test_sdrc_under_a_tiny_memory_cap_still_renders_correctly(rt):
         pytest.skip("too slow on Oclgrind")
     _, ds, g, ref = ladder_reference(rt)
     mask = ref.mean(1) > 1e-4
-    free = SDRC().estimate(ds, g, 2, seed=4)
-    capped = SDRC(max_samples_per_record=2, max_total_samples=200).estimate(ds, g, 2, seed=4)
+    free = SDRC(**CACHE_ONLY).estimate(ds, g, 2, seed=4)
+    capped = SDRC(max_samples_per_record=2, max_total_samples=200, **CACHE_ONLY).estimate(
+        ds, g, 2, seed=4)
     assert capped.parameters["stored_samples"] <= 200 < free.parameters["stored_samples"]
     img = capped.image.reshape(-1, 3)
     assert np.all(np.isfinite(img)) and img.min() >= 0
     assert black_pixels(img, ref, mask, False) <= black_pixels(free.image, ref, mask) + 1
-    # the cache holds fewer samples, so it traces more and reuses less, but stays as accurate
-    assert capped.hit_rate < free.hit_rate and capped.rays > free.rays
+    # the cache holds fewer samples, so it reuses less and traces the rest from the pixels
+    assert capped.hit_rate < free.hit_rate
+    assert capped.parameters["traced"]["fallback"] > free.parameters["traced"]["fallback"]
     assert relmse(img, ref, mask) < 1.5 * relmse(free.image, ref, mask) + 0.01
 
 
@@ -299,27 +320,52 @@ def test_caching_near_corners_leaks_no_more_than_the_stated_bound(rt, method):
     crop = glossy_pixels(scene.material_records(), g) & (g.position[:, 1] < -0.8)
     assert crop.sum() > 30
     ref = glossy_mc(ds, g, 1024, seed=8).image.reshape(-1, 3)[crop]
-    got = get_method(method).estimate(ds, g, 4, seed=9).image.reshape(-1, 3)[crop]
+    opts = CACHE_ONLY if method == "sdrc" else {}
+    got = get_method(method, **opts).estimate(ds, g, 4, seed=9).image.reshape(-1, 3)[crop]
     low = 0.10 if method == "sdrc" else 0.20
     assert np.all(got.mean(0) < 1.10 * ref.mean(0)), (got.mean(0), ref.mean(0))
     assert np.all(got.mean(0) > (1 - low) * ref.mean(0)), (got.mean(0), ref.mean(0))
     assert np.all(got.max(1) > 0)
 
 
-def test_sdrc_is_deterministic_on_every_device(rt):
+def test_sdrc_is_deterministic_on_every_device(rt, monkeypatch):
+    """Same seed, same image; and the image does not depend on where keys land in the hash
+    table (a table that starts tiny and grows while waves run gives the same result)."""
+    from pyclrender.cache import sdrc as sdrc_module
     size = (8, 4) if rt.oclgrind else (24, 12)
     scene = load_scene("gloss-ladder").with_resolution(*size)
     ds = DeviceScene(rt, scene)
     g = compute_gbuffer(ds)
     assert glossy_pixels(scene.material_records(), g).sum() >= 2
-    m = get_method("sdrc")
+    m = SDRC(**CACHE_ONLY)
     a, b = m.estimate(ds, g, 0.5, seed=1), m.estimate(ds, g, 0.5, seed=1)
     np.testing.assert_array_equal(a.image, b.image)
-    assert a.rays == b.rays and a.records == b.records
-    host = SDRC(lookup="host").estimate(ds, g, 0.5, seed=1)
-    np.testing.assert_allclose(host.image, a.image, rtol=1e-5, atol=1e-7)
+    assert a.rays == b.rays and a.records == b.records and a.parameters["cells"] > 0
+    monkeypatch.setattr(sdrc_module, "INITIAL_TABLE_SLOTS", 16)
+    np.testing.assert_array_equal(m.estimate(ds, g, 0.5, seed=1).image, a.image)
     if not rt.oclgrind:
         assert not np.array_equal(a.image, m.estimate(ds, g, 0.5, seed=2).image)
+
+
+def test_sharp_lobes_are_handed_over_to_mc(rt):
+    """At 256 px the records of sharp lobes serve about one pixel each: those
+    materials go to MC (with mc_rays_per_effort * effort rays), the broad ones stay cached."""
+    if rt.oclgrind:
+        pytest.skip("too slow on Oclgrind")
+    scene = load_scene("gloss-ladder").with_resolution(256, 128)
+    ds = DeviceScene(rt, scene)
+    g = compute_gbuffer(ds)
+    r = SDRC(handover_pixels_per_record=3).estimate(ds, g, 1, seed=1)
+    mats = r.parameters["materials"]
+    assert mats["phong-1000"]["handed_to_mc"] and not mats["phong-10"]["handed_to_mc"]
+    n_mc = r.parameters["mc_rays_per_point"]
+    assert n_mc == round(SDRC().mc_rays_per_effort * 1)
+    handed = np.isin(g.material, [scene.material_index(n) for n, p in mats.items()
+                                  if p["handed_to_mc"]])
+    assert r.parameters["traced"]["mc"] == n_mc * int((handed & glossy_pixels(
+        scene.material_records(), g)).sum())
+    img = r.image.reshape(-1, 3)
+    assert np.all(np.isfinite(img)) and np.all(img[handed].max(1) >= 0)
 
 
 @pytest.mark.parametrize("effort", [0, -1, float("nan"), float("inf"), 1e9])
@@ -330,10 +376,12 @@ def test_bad_effort_is_a_clear_error(effort):
 
 @pytest.mark.parametrize("option", [{"tolerance": 0}, {"waves": 0}, {"waves": 1.5},
                                     {"max_samples_per_record": 0}, {"radius_scale": -1},
-                                    {"r_min_px": 5, "r_max_px": 2}, {"miss_policy": "some"},
+                                    {"r_min_px": 5, "r_max_px": 2},
                                     {"probe_rays": -1}, {"probe_rays": 2.5},
-                                    {"probe_widening": 0},
-                                    {"lookup": "gpu"}])
+                                    {"probe_widening": 0}, {"samples_per_cell": 0},
+                                    {"cells_per_effort": -1}, {"oversampling": 0},
+                                    {"handover_pixels_per_record": -1},
+                                    {"mc_rays_per_effort": 0}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):
         SDRC(**option)._check()

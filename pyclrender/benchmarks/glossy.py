@@ -18,9 +18,20 @@ Errors, over the pixels whose material has a glossy lobe (the others carry no gl
   by the method's glossy term, B - G_ref + G_method, compared with B (eps from B likewise). Every
   method thus shares one non-glossy part, and the beauty error isolates the glossy term, weighted
   by how much it matters in the image.
-The reference's own noise is estimated from its two halves and reported in summary.json as
-``reference.noise_floor_relmse_glossy``: measured relMSEs near it are limited by the reference, not
-the method. ``reference.pt_glossy_over_reference_mean`` compares the path tracer's glossy layer
+The reference's own noise is estimated per pixel from its two independent halves A and B
+(Var(ref) = (A - B)^2 / 4 for equal halves) and subtracted from every error: E[(x - ref)^2] =
+E[(x - true)^2] + Var(ref) for a method independent of the reference, so ``relmse_glossy`` is
+mean((x - ref)^2 / (ref^2 + eps)) minus mean(Var(ref) / (ref^2 + eps)) (likewise the beauty
+relMSE, the RMSE's squared error and the per-material rows), an unbiased estimate of the error
+against the true image; it can come out slightly negative for a method more accurate than the
+reference's noise can tell. The subtracted floor is ``reference.noise_floor_relmse_glossy`` in
+summary.json.
+
+Derived columns: ``seconds_per_ray`` = time_s / rays; ``effective_samples_per_path``: MC's error
+at the largest budget gives c = relMSE_mc x (MC paths per glossy pixel); a method's error is
+worth n_eff = c / relMSE MC paths a pixel, divided by the paths (radiance samples, each a path of
+several rays) it traced per glossy pixel (1 for MC by construction; larger: each traced path
+serves several pixels); ``records_per_pixel``: record-pixel pairs per glossy pixel (caches). ``reference.pt_glossy_over_reference_mean`` compares the path tracer's glossy layer
 with the MC reference (about 1; lower at small sizes, where pixel-averaged silhouettes dilute it).
 """
 from __future__ import annotations
@@ -42,8 +53,9 @@ from .csvout import ensure_dir, write_csv
 from .glossy_charts import glossiest_window, plot_crops, plot_error_vs_time
 from .glossy_reference import auto_reference_rays, glossy_reference
 
-COLUMNS = ("scene", "method", "budget_s", "time_s", "relmse_glossy", "rmse_glossy",
-           "relmse_beauty", "rays", "records", "samples_per_record", "hit_rate", "peak_mem_mb")
+COLUMNS = ("scene", "method", "width", "budget_s", "time_s", "relmse_glossy", "rmse_glossy",
+           "relmse_beauty", "rays", "seconds_per_ray", "effective_samples_per_path",
+           "records", "records_per_pixel", "samples_per_record", "hit_rate", "peak_mem_mb")
 MATERIAL_COLUMNS = ("scene", "method", "budget_s", "material", "lobe", "exponent", "alpha",
                     "relmse_glossy")
 EPS_REL = 1e-2
@@ -54,8 +66,8 @@ MAX_BUDGET_S = 3600.0
 RETRY_TOLERANCE = 0.3
 MAX_ATTEMPTS = 2
 SIZE_RANGE = (4, 2048)
-QUICK = {"budgets": (0.25, 0.5, 1.0), "size": 40, "ref_factor": 8, "ref_min": 128, "spp": 16}
-FULL = {"budgets": (1.0, 2.0, 4.0, 8.0), "size": 128, "ref_factor": 16, "ref_min": 512, "spp": 64}
+QUICK = {"budgets": (1.0, 2.0, 4.0), "size": 256, "ref_factor": 4, "ref_min": 256, "spp": 16}
+FULL = {"budgets": (2.0, 4.0, 8.0, 16.0), "size": 512, "ref_factor": 4, "ref_min": 512, "spp": 32}
 
 
 def check_budgets(budgets) -> list:
@@ -105,14 +117,24 @@ def epsilon(ref: np.ndarray, mask: np.ndarray) -> float:
     return max(EPS_REL * m * m, 1e-30)
 
 
-def relmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray, eps: float) -> float:
+def relmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray, eps: float,
+           noise: Optional[np.ndarray] = None) -> float:
+    """mean((x - ref)^2 / (ref^2 + eps)) over ``mask``, less mean(noise / (ref^2 + eps)) when
+    the reference's per-pixel variance ``noise`` is given (see the module docstring)."""
     d = x[mask].astype(np.float64) - ref[mask]
-    return float(np.mean(d * d / (ref[mask].astype(np.float64) ** 2 + eps)))
+    e2 = d * d
+    if noise is not None:
+        e2 = e2 - noise[mask]
+    return float(np.mean(e2 / (ref[mask].astype(np.float64) ** 2 + eps)))
 
 
-def rmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> float:
+def rmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray,
+         noise: Optional[np.ndarray] = None) -> float:
+    """sqrt(mean((x - ref)^2) - mean(noise)) (0 where the noise estimate exceeds the error)."""
     d = x[mask].astype(np.float64) - ref[mask]
-    return float(np.sqrt(np.mean(d * d)))
+    mse = float(np.mean(d * d)) - (float(np.mean(noise[mask], dtype=np.float64))
+                                   if noise is not None else 0.0)
+    return float(np.sqrt(max(mse, 0.0)))
 
 
 class CostModel:
@@ -183,7 +205,7 @@ def _timed_run(method, model: CostModel, budget: float, dscene, gbuf, seed: int)
         effort = min(max(effort * budget / wall, model.min_effort), MAX_EFFORT)
 
 
-def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps) -> list:
+def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps, noise=None) -> list:
     rows = []
     mat = gbuf.material.reshape(gbuf.height, gbuf.width)
     for i, m in enumerate(scene.materials):
@@ -192,21 +214,48 @@ def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps) -> li
             continue
         rows.append({"scene": name, "method": method, "budget_s": budget, "material": m.name,
                      "lobe": m.lobe, "exponent": m.exponent, "alpha": m.alpha,
-                     "relmse_glossy": relmse(img, ref, sel, eps)})
+                     "relmse_glossy": relmse(img, ref, sel, eps, noise)})
     return rows
 
 
-def _resolution(scene, size: Optional[int]) -> tuple:
+def _paths(res, glossy_pixels: int) -> int:
+    """Radiance paths a run traced: MC's rays per point times the points it shaded; a cache's
+    seeds, misses and fallbacks (probes are single rays for a distance, counted as rays only)."""
+    traced = res.parameters.get("traced")
+    if isinstance(traced, dict):
+        return int(sum(v for k, v in traced.items() if k != "probe"))
+    if "rays_per_point" in res.parameters:  # MC: that many paths at every glossy pixel
+        return int(res.parameters["rays_per_point"]) * glossy_pixels
+    return 0
+
+
+def _effective_samples(rows: list, paths: dict, glossy_pixels: int) -> None:
+    """effective_samples_per_path of each row from MC's error at its largest budget (0 where
+    there is no MC row or an error is not positive)."""
+    mc = [r for r in rows if r["method"] == "mc" and r["relmse_glossy"] > 0]
+    if not mc or glossy_pixels == 0:
+        return
+    top = max(mc, key=lambda r: r["budget_s"])
+    c = top["relmse_glossy"] * paths[("mc", top["budget_s"])] / glossy_pixels
+    for r in rows:
+        p = paths.get((r["method"], r["budget_s"]), 0) / glossy_pixels
+        if r["relmse_glossy"] > 0 and p > 0:
+            r["effective_samples_per_path"] = c / r["relmse_glossy"] / p
+
+
+def _resolution(scene, width: int) -> tuple:
+    """(width, height) with the scene camera's aspect kept."""
     w, h = scene.camera.width, scene.camera.height
-    s = max(1, int(size))
-    return (s, max(1, round(s * h / w))) if w >= h else (max(1, round(s * w / h)), s)
+    s = max(1, int(width))
+    return s, max(1, round(s * h / w))
 
 
 def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_dir,
                  quick: bool = False, methods: Sequence[str] = PLANNED_METHODS,
-                 size: Optional[int] = None, seed: int = 0,
+                 width: Optional[int] = None, seed: int = 0,
                  progress: Optional[Callable[[str], None]] = None, cache_dir=None,
-                 reference_rays: Optional[int] = None, reference_spp: Optional[int] = None) -> list:
+                 reference_rays: Optional[int] = None, reference_spp: Optional[int] = None,
+                 size: Optional[int] = None) -> list:
     """Run the equal-time comparison; write DIR/glossy.csv, glossy_materials.csv, glossy.png,
     crops.png, reference.exr, <method>_<budget>.exr and summary.json; return the rows.
 
@@ -215,11 +264,12 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
     scene_name : str
         A built-in scene or a scene file.
     budgets : sequence of float, or None
-        Seconds per method run; None: (0.25, 0.5, 1) with ``quick``, else (1, 2, 4, 8).
+        Seconds per method run; None: (1, 2, 4) with ``quick``, else (2, 4, 8, 16).
     quick : bool
-        Small image, budgets and reference (about a minute on 2 cores).
-    size : int, optional
-        The image's longer side in pixels, aspect kept (default 40 quick, 128 otherwise).
+        256 px wide, budgets 1, 2, 4 s and a smaller reference (under two minutes).
+    width : int, optional
+        The image's width in pixels, the camera's aspect kept (default 256 quick, 512
+        otherwise: caching pays where records are shared by many pixels).
     progress : callable(str), optional
         Receives one-line messages (also the skipped methods).
     cache_dir : path, optional
@@ -227,20 +277,24 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
     reference_rays, reference_spp : int, optional
         Override the reference's rays per point (default: a multiple of MC's effort at the largest
         budget) and its path-tracing spp.
+    size : int, optional
+        Former name of ``width``.
     """
     mode = QUICK if quick else FULL
     budgets = check_budgets(mode["budgets"] if budgets is None else budgets)
-    size = mode["size"] if size is None else size
-    if isinstance(size, bool) or int(size) != size or not SIZE_RANGE[0] <= size <= SIZE_RANGE[1]:
-        raise ValueError(f"size must be an integer in [{SIZE_RANGE[0]}, {SIZE_RANGE[1]}], "
-                         f"got {size!r}")
+    width = size if width is None else width
+    width = mode["size"] if width is None else width
+    if isinstance(width, bool) or int(width) != width or not (
+            SIZE_RANGE[0] <= width <= SIZE_RANGE[1]):
+        raise ValueError(f"width (size) must be an integer in [{SIZE_RANGE[0]}, "
+                         f"{SIZE_RANGE[1]}], got {width!r}")
     runnable, skipped = split_methods(methods)
     say = progress or (lambda msg: None)
     for reason in skipped.values():
         say(reason)
     out = Path(ensure_dir(out_dir))
     base = load_scene(scene_name)
-    scene = base.with_resolution(*_resolution(base, size))
+    scene = base.with_resolution(*_resolution(base, width))
     dscene = DeviceScene(rt, scene)
     gbuf = compute_gbuffer(dscene)
     mask = glossy_mask(scene, gbuf)
@@ -269,22 +323,32 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
     G, B = ref.glossy, ref.beauty
     eps_g, eps_b = epsilon(G, mask), epsilon(B, mask)
     shared = B - G   # the non-glossy part every method's beauty is built on
+    noise = ref.noise_variance().astype(np.float64)  # Var(G), subtracted from every error
+    if not np.all(np.isfinite(noise[mask])):
+        noise = None
     write_exr(out / "reference.exr", {"glossy": G, "beauty": B, "pt_glossy": ref.pt_glossy},
               {"scene": scene.name, "rays_per_point": ref.rays_per_point, "spp": ref.spp})
-    rows, mat_rows, runs, images, errors = [], [], [], {}, {}
+    rows, mat_rows, runs, images, errors, paths = [], [], [], {}, {}, {}
     for budget in budgets:
         for m in runnable:
             res, effort, wall, attempts = _timed_run(objects[m], models[m], budget, dscene,
                                                      gbuf, seed)
             img = np.asarray(res.image, np.float32)
             beauty = shared + img
-            row = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": wall,
-                   "relmse_glossy": relmse(img, G, mask, eps_g), "rmse_glossy": rmse(img, G, mask),
-                   "relmse_beauty": relmse(beauty, B, mask, eps_b), "rays": int(res.rays),
-                   "records": int(res.records), "samples_per_record": float(res.samples_per_record),
+            row = {"scene": scene.name, "method": m, "width": gbuf.width, "budget_s": budget,
+                   "time_s": wall, "relmse_glossy": relmse(img, G, mask, eps_g, noise),
+                   "rmse_glossy": rmse(img, G, mask, noise),
+                   "relmse_beauty": relmse(beauty, B, mask, eps_b, noise),
+                   "rays": int(res.rays), "seconds_per_ray": wall / max(1, int(res.rays)),
+                   "effective_samples_per_path": 0.0,  # filled in below, from MC's error
+                   "records": int(res.records),
+                   "records_per_pixel": float(res.parameters.get("records_per_pixel", 0.0)),
+                   "samples_per_record": float(res.samples_per_record),
                    "hit_rate": float(res.hit_rate), "peak_mem_mb": float(res.peak_mem_mb)}
             rows.append(row)
-            mat_rows += _material_rows(scene, gbuf, scene.name, m, budget, img, G, mask, eps_g)
+            paths[(m, budget)] = _paths(res, int(mask.sum()))
+            mat_rows += _material_rows(scene, gbuf, scene.name, m, budget, img, G, mask, eps_g,
+                                       noise)
             exr = out / f"{m}_{budget:g}.exr"
             meta = {"scene": scene.name, "method": m, "budget_s": budget, "time_s": f"{wall:.4f}",
                     "effort": f"{effort:.6g}", "seed": seed, "device": rt.name,
@@ -299,6 +363,7 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
             images[(m, budget)], errors[(m, budget)] = img, row["relmse_glossy"]
             say(f"{m} at {budget:g} s: effort {effort:.4g}, {wall:.3f} s, "
                 f"relMSE {row['relmse_glossy']:.4g}")
+    _effective_samples(rows, paths, int(mask.sum()))
     write_csv(out / "glossy.csv", rows, COLUMNS)
     write_csv(out / "glossy_materials.csv", mat_rows, MATERIAL_COLUMNS)
     title = f"{scene.name} {gbuf.width}x{gbuf.height} on {rt.name}"
@@ -307,16 +372,20 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
                               max(8, min(gbuf.width, gbuf.height) // 2))
     plot_crops(out / "crops.png", G, images, errors, runnable, budgets, window,
                f"glossy term at equal time, {title}")
-    noise = ref.noise_variance()
     summary = {
         "scene": scene.name, "resolution": [gbuf.width, gbuf.height], "device": rt.name,
         "seed": seed, "quick": quick, "budgets_s": budgets, "glossy_pixels": int(mask.sum()),
         "epsilon": {"rel": EPS_REL, "glossy": eps_g, "beauty": eps_b},
+        "noise_subtracted": noise is not None,
         "reference": {"rays_per_point": ref.rays_per_point, "spp": ref.spp,
                       "cache": str(ref.path), "computed_rays_per_point": ref.added_rays_per_point,
                       "computed_spp": ref.added_spp, "seconds": ref.seconds,
                       "noise_floor_relmse_glossy": float(np.mean(
-                          noise[mask] / (G[mask].astype(np.float64) ** 2 + eps_g))),
+                          ref.noise_variance()[mask] / (G[mask].astype(np.float64) ** 2
+                                                        + eps_g))),
+                      "noise_floor_relmse_beauty": float(np.mean(
+                          ref.noise_variance()[mask] / (B[mask].astype(np.float64) ** 2
+                                                        + eps_b))),
                       "pt_glossy_over_reference_mean": float(
                           ref.pt_glossy[mask].mean() / max(G[mask].mean(), 1e-30))},
         "crop_window": {"y0": window[0], "y1": window[1], "x0": window[2], "x1": window[3]},

@@ -29,6 +29,7 @@ directional resolution) and K (samples a cell averages); ``effort`` sets all thr
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Optional
 
@@ -37,7 +38,7 @@ import pyopencl as cl
 
 from ..core.launch import global_size
 from ..core.rng import split_seed
-from ..integrators.glossy import GlossyResult
+from ..integrators.glossy import GlossyResult, glossy_mc
 from ..integrators.glossy_methods import check_effort
 from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
 from .records import (WeightRule, check_positive, contributions, lobe_width,
@@ -47,6 +48,7 @@ from .sdrc_cells import CellTable, cell_resolution, octahedral_cell
 from .sdrc_lobe import derived_seed, glossy_pixels, probe_directions, sample_lobes
 
 MAX_SAMPLES_PER_PIXEL = 4096
+INITIAL_TABLE_SLOTS = 1 << 14
 _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant per shape
 
 
@@ -101,6 +103,11 @@ class SDRC:
         Interleaved pixel subsets of the directional lazy evaluation.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
+    handover_pixels_per_record : float, default 3
+        A material whose glossy pixels number fewer than this many per record (sharp lobes:
+        radii of a pixel or so, so records are hardly shared) is handed over to MC.
+    mc_rays_per_effort : float, default 16
+        Rays per pixel of the MC that takes the handed-over materials (round(this * effort)).
     max_samples_per_record, max_total_samples : int, optional
         Memory caps of the cells (None: no cap); requests beyond them are not traced, and the
         directions they leave unanswered are traced from the pixel.
@@ -115,7 +122,8 @@ class SDRC:
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4,
+                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 3.0,
+                 mc_rays_per_effort: float = 16.0,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
                  max_depth: int = DEFAULT_MAX_DEPTH):
@@ -132,12 +140,20 @@ class SDRC:
         self.normal_deg = normal_deg
         self.waves = waves
         self.max_records_per_pixel = max_records_per_pixel
+        self.handover_pixels_per_record = handover_pixels_per_record
+        self.mc_rays_per_effort = mc_rays_per_effort
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
         self.max_depth = max_depth
 
     def _check(self) -> None:
+        if not (isinstance(self.handover_pixels_per_record, (int, float, np.integer, np.floating))
+                and not isinstance(self.handover_pixels_per_record, bool)
+                and 0 <= self.handover_pixels_per_record < np.inf):
+            raise ValueError("handover_pixels_per_record must be a finite number >= 0, got "
+                             f"{self.handover_pixels_per_record!r}")
         for name in ("cells_per_effort", "samples_per_cell", "tolerance", "radius_scale",
+                     "mc_rays_per_effort",
                      "probe_widening", "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
@@ -174,6 +190,7 @@ class SDRC:
         m, n, k = self.schedule(effort)
         t0 = time.perf_counter()
         run = _SDRCRun(self, dscene, gbuf, m, n, k, seed)
+        run.n_mc = max(1, int(round(self.mc_rays_per_effort * check_effort(effort))))
         image = run.render()
         seconds = time.perf_counter() - t0
         return GlossyResult("sdrc", image.reshape(gbuf.height, gbuf.width, 3).astype(np.float32),
@@ -197,12 +214,14 @@ class _SDRCRun:
         self.hits = self.queries = 0
         self.peak_bytes = 0
         self.rule = WeightRule(normal_deg=opts.normal_deg)
-        self.table = CellTable(self.rt, 1 << 14)
+        self.table = CellTable(self.rt, INITIAL_TABLE_SLOTS)
         self.traced = np.zeros(len(self.pixels), np.int64)  # rays traced per record
         self.stored = np.zeros(len(self.pixels), np.int64)  # samples stored per record
         self.n_records = 0
         self.traced_by = {"seed": 0, "probe": 0, "miss": 0, "fallback": 0}
         self.rays_by = dict(self.traced_by)
+        self.stage_s = {"placement": 0.0, "trace": 0.0, "request": 0.0, "fill": 0.0,
+                        "shade": 0.0}
         self.pairs = 0
         self.sigma = np.array([lobe_width(mt) for mt in self.scene.materials])
         self.n_eq = np.array([phong_equivalent_exponent(mt) for mt in self.scene.materials])
@@ -212,8 +231,10 @@ class _SDRCRun:
     def _trace(self, origins, normals, dirs, ids, samples, kind: str,
                max_depth: Optional[int] = None):
         depth = self.o.max_depth if max_depth is None else max_depth
+        t0 = time.perf_counter()
         L, t, rays = trace_padded(self.ds, origins, normals, dirs, ids, samples,
                                   derived_seed(self.seed, 2), depth)
+        self.stage_s["trace"] += time.perf_counter() - t0
         self.rays += rays
         self.rays_by[kind] += rays
         self.traced_by[kind] += len(L)
@@ -233,6 +254,7 @@ class _SDRCRun:
         pos = g.position[P].astype(np.float64)
         nrm = g.shading_normal[P].astype(np.float64)
         fp = pixel_footprint(self.scene.camera, g.distance[P])
+        t0 = time.perf_counter()
         self.placement = place_records(pos, nrm, P, self.o.r_min_px * fp, self.o.r_max_px * fp,
                                        self._create, seed=derived_seed(self.seed, 3),
                                        rule=self.rule, coverage=self.o.coverage)
@@ -242,11 +264,36 @@ class _SDRCRun:
         i, k, w = contributions(pos, nrm, self.rec_pos, nrm[rec], self.placement.radius,
                                 self.rule)
         i, k, w = strongest(i, k, w, self.o.max_records_per_pixel)
+        self.stage_s["placement"] += time.perf_counter() - t0 - self.stage_s["trace"]
         order = np.lexsort((k, -w, i))  # heaviest record first within a pixel
         i, k, w = i[order], k[order], w[order]
+        # hand over to MC the materials whose records are hardly shared: there the cache costs
+        # more than it saves (sharp lobes: BRDF-aware radii below a pixel or two)
+        mat = g.material[P]
+        n_px = np.bincount(mat, minlength=len(self.scene.materials))
+        n_rec = np.bincount(mat[rec], minlength=len(self.scene.materials))
+        self.handed_materials = (n_px > 0) & (n_px < self.o.handover_pixels_per_record
+                                              * np.maximum(n_rec, 1))
+        self.cached = ~self.handed_materials[mat]
+        keep = self.cached[i]
+        i, k, w = i[keep], k[keep], w[keep]
         self.pairs = len(i)
         self._shade_all(i, k, w)
-        return self.d_image_host
+        image = self.d_image_host
+        if not self.cached.all():
+            handed = np.zeros(g.n, bool)
+            handed[P[~self.cached]] = True
+            masked = dataclasses.replace(g, material=np.where(handed, g.material, -1)
+                                         .astype(np.int32))
+            t0 = time.perf_counter()
+            mc = glossy_mc(self.ds, masked, self.n_mc, seed=derived_seed(self.seed, 7),
+                           max_depth=self.o.max_depth)
+            self.stage_s["mc"] = time.perf_counter() - t0
+            image[handed] = mc.image.reshape(-1, 3)[handed]
+            self.rays += mc.rays
+            self.rays_by["mc"] = mc.rays
+            self.traced_by["mc"] = self.n_mc * int(handed.sum())
+        return image
 
     def _create(self, idx: np.ndarray) -> np.ndarray:
         """Seed records at pixels P[idx] (ids n_records...) with M of those pixels' lobe samples
@@ -279,7 +326,7 @@ class _SDRCRun:
             keep &= np.cumsum(keep) <= max(0, self.o.max_total_samples - self.table.samples)
         rec, dirs, L = rec[keep], dirs[keep], L[keep]
         self.table.add(rec, octahedral_cell(dirs, self.rec_res[rec]), L)
-        np.add.at(self.stored, rec, 1)
+        self.stored += np.bincount(rec, minlength=len(self.stored))
 
     def _probe_distance(self, idx: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Nearest hit of the probe rays of new records k at pixels P[idx] (inf: none hit)."""
@@ -321,7 +368,7 @@ class _SDRCRun:
         shade = rt.kernel("sdrc.cl", "sdrc_shade")
         scene_args = self.ds.args()
         for v in range(self.o.waves):
-            wl = np.flatnonzero(wave == v)  # indices into P, ascending
+            wl = np.flatnonzero((wave == v) & self.cached)  # indices into P, ascending
             if len(wl) == 0:
                 continue
             sel = wave[pi] == v
@@ -332,6 +379,7 @@ class _SDRCRun:
                    self._buf(wk.astype(np.int32)), self._buf(ww.astype(np.float32)),
                    d_rec_ng, d_rec_res]
             t_hi, t_lo, mask, t_sum, t_count = self.table.device_args()
+            t0 = time.perf_counter()
             cl.enqueue_fill_buffer(rt.queue, d_n, np.int32(0), 0, 4)
             n_items = len(wl) * N
             request(rt.queue, (global_size(n_items, (_LAUNCH_QUANTUM,)),), None, *scene_args,
@@ -340,7 +388,12 @@ class _SDRCRun:
                     d_cell, d_dir)
             n_req = np.empty(1, np.int32)
             cl.enqueue_copy(rt.queue, n_req, d_n)
+            t1 = time.perf_counter()
+            self.stage_s["request"] += t1 - t0
+            traced_before = self.stage_s["trace"]
             self._fill(int(n_req[0]), d_item, d_rec, d_cell, d_dir)
+            t2 = time.perf_counter()
+            self.stage_s["fill"] += t2 - t1 - (self.stage_s["trace"] - traced_before)
             t_hi, t_lo, mask, t_sum, t_count = self.table.device_args()  # it may have grown
             shade(rt.queue, (global_size(len(wl), (_LAUNCH_QUANTUM,)),), None, *scene_args,
                   np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
@@ -351,6 +404,7 @@ class _SDRCRun:
             self.queries += int(stats[:, 0].sum())
             self.hits += int(stats[:, 1].sum())
             self.traced_by["fallback"] += int(stats[:, 2].sum())
+            self.stage_s["shade"] += time.perf_counter() - t2
             self.peak_bytes = max(self.peak_bytes, self.table.nbytes() + 24 * cap)
         image = np.empty((g.n, 3), np.float32)
         rays = np.empty(g.n, np.uint32)
@@ -383,7 +437,7 @@ class _SDRCRun:
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         samples = self.traced[rec] + rank_within(rec)
         L, _ = self._trace(self.rec_pos[rec], self.rec_ng[rec], dirs, rec, samples, "miss")
-        np.add.at(self.traced, rec, 1)
+        self.traced += np.bincount(rec, minlength=len(self.traced))
         self._store(rec, dirs, L)
 
     def parameters(self) -> dict:
@@ -399,11 +453,15 @@ class _SDRCRun:
                            "sigma_f": round(float(self.sigma[mi]), 5),
                            "radius_factor": round(self.o.radius_scale * min(1, self.sigma[mi]), 5),
                            "records": int((rec_mat == mi).sum()),
+                           "handed_to_mc": bool(self.handed_materials[mi])
+                           if hasattr(self, "handed_materials") else False,
                            "mean_radius": float(r.mean()) if len(r) else 0.0,
                            "cells_per_side": res,
                            "cell_width_rad": float(2.0 * np.sqrt(np.pi) / res)}
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
+                "mc_rays_per_point": getattr(self, "n_mc", 0),
+                "handover_pixels_per_record": self.o.handover_pixels_per_record,
                 "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,
                 "probe_widening": self.o.probe_widening, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
@@ -411,6 +469,7 @@ class _SDRCRun:
                 "stored_samples": int(self.table.samples), "cells": int(self.table.used),
                 "lookups": self.queries, "traced": dict(self.traced_by),
                 "rays_by_purpose": dict(self.rays_by),
+                "seconds_by_stage": {k: round(v, 4) for k, v in self.stage_s.items()},
                 "records_per_pixel": round(self.pairs / max(1, len(self.pixels)), 3),
                 "materials": per}
 

@@ -174,8 +174,8 @@ class CellTable:
         key = (hi.astype(np.uint64) << np.uint64(32)) | lo.astype(np.uint64)
         uk, inv = np.unique(key, return_inverse=True)
         inv = inv.reshape(-1)
-        add_sum = np.zeros((len(uk), 3), np.float64)
-        np.add.at(add_sum, inv, np.asarray(radiance, np.float64))
+        rad = np.asarray(radiance, np.float64)
+        add_sum = np.stack([np.bincount(inv, rad[:, c], len(uk)) for c in range(3)], axis=1)
         add_count = np.bincount(inv, minlength=len(uk)).astype(np.int32)
         uhi = (uk >> np.uint64(32)).astype(np.uint32)
         ulo = (uk & np.uint64(0xFFFFFFFF)).astype(np.uint32)
@@ -222,3 +222,31 @@ class CellTable:
 
 def table_capacity_for(cells: Optional[int]) -> int:
     return 1 << 14 if not cells else 1 << int(np.ceil(np.log2(max(16, cells / MAX_LOAD))))
+
+
+def lookup_device(table: CellTable, rec_res: np.ndarray, q_rec, q_dir,
+                  local_size: Optional[int] = None) -> tuple:
+    """Kernel ``sdrc_lookup``: (cell, slot, mean RGB, count) of each (record, direction)."""
+    rt = table.rt
+    q_rec = np.ascontiguousarray(q_rec, np.int32)
+    n = len(q_rec)
+    cell = np.zeros(n, np.uint32)
+    slot = np.full(n, -1, np.int32)
+    mean = np.zeros((n, 3), np.float32)
+    count = np.zeros(n, np.int32)
+    if n == 0:
+        return cell, slot, mean, count
+    mf = cl.mem_flags
+
+    def buf(a):
+        return cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a))
+    outs = [cl.Buffer(rt.ctx, mf.WRITE_ONLY, a.nbytes) for a in (cell, slot, mean, count)]
+    knl = rt.kernel("sdrc.cl", "sdrc_lookup")
+    ls = None if local_size is None else (int(local_size),)
+    gs = n if ls is None else global_size(n, ls)
+    t_hi, t_lo, mask, t_sum, t_count = table.device_args()
+    knl(rt.queue, (gs,), ls, np.int32(n), buf(q_rec), buf(np.asarray(q_dir, np.float32)),
+        buf(np.asarray(rec_res, np.int32)), t_hi, t_lo, mask, t_sum, t_count, *outs)
+    for a, b in zip((cell, slot, mean, count), outs):
+        cl.enqueue_copy(rt.queue, a, b)
+    return cell, slot, mean, count

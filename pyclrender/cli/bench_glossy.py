@@ -12,7 +12,8 @@ from pathlib import Path
 from ..device import get_runtime
 
 SUMMARY_COLUMNS = ("method", "budget_s", "time_s", "relmse_glossy", "rmse_glossy",
-                   "relmse_beauty", "rays", "records", "hit_rate")
+                   "relmse_beauty", "rays", "seconds_per_ray", "effective_samples_per_path",
+                   "records", "records_per_pixel", "hit_rate")
 
 
 def add_parser(bsub, add_device_option) -> None:
@@ -20,23 +21,25 @@ def add_parser(bsub, add_device_option) -> None:
                                        "error against a cached converged reference")
     g.add_argument("scene", help="a built-in scene (chess, gloss-ladder, ...) or a scene file")
     g.add_argument("--budgets", metavar="S,S,...",
-                   help="seconds per method run (default 1,2,4,8; with --quick 0.25,0.5,1)")
+                   help="seconds per method run (default 2,4,8,16; with --quick 1,2,4)")
     g.add_argument("--quick", action="store_true",
-                   help="small image, budgets and reference: about a minute on 2 cores")
+                   help="256 px wide, budgets 1,2,4 s, smaller reference: under two minutes")
     g.add_argument("--out", metavar="DIR", default="bench-glossy",
                    help="output folder (default ./bench-glossy)")
     g.add_argument("--methods", default="mc,shrc,sdrc",
                    help="comma-separated methods (default mc,shrc,sdrc; unregistered ones are "
                         "reported as skipped)")
-    g.add_argument("--size", type=int, help="the image's longer side in pixels (default 128; "
-                                            "40 with --quick)")
+    g.add_argument("--width", "--size", dest="size", type=int,
+                   help="image width in pixels, the scene's aspect kept (default 512; 256 with "
+                        "--quick): caching pays where records are shared by many pixels")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--cache", metavar="DIR",
                    help="reference cache folder (default $PYCLRENDER_CACHE_DIR or "
                         "~/.cache/pyclrender)/glossy-references")
     g.add_argument("--reference-rays", type=int, metavar="N",
-                   help="rays per point of the glossy reference (default: 16x MC's effort at the "
-                        "largest budget, 8x with --quick)")
+                   help="rays per point of the glossy reference (default: 4x MC's effort at the "
+                        "largest budget, a power of two, at least 512; 256 with --quick; its "
+                        "own noise is subtracted from every error)")
     g.add_argument("--json", action="store_true", help="print the rows as JSON")
     g.add_argument("--quiet", action="store_true", help="no progress messages")
     add_device_option(g)
@@ -73,7 +76,7 @@ def run(args) -> int:
         except ValueError as exc:
             raise UsageError(f"{option}: {exc}") from None
     if args.size is not None and not 4 <= args.size <= 2048:
-        raise UsageError(f"--size must be in [4, 2048], got {args.size}")
+        raise UsageError(f"--width must be in [4, 2048], got {args.size}")
     if args.reference_rays is not None and not 2 <= args.reference_rays <= 1 << 24:
         raise UsageError(f"--reference-rays must be in [2, 2**24], got {args.reference_rays}")
     load_scene(args.scene)  # a bad scene is a SceneError (exit 2) before the device starts
@@ -82,7 +85,7 @@ def run(args) -> int:
         lambda msg: print(msg, file=sys.stderr, flush=True))
     try:
         rows = bench_glossy(rt, args.scene, budgets, args.out, quick=args.quick,
-                            methods=methods, size=args.size, seed=args.seed, progress=say,
+                            methods=methods, width=args.size, seed=args.seed, progress=say,
                             cache_dir=args.cache, reference_rays=args.reference_rays)
     finally:
         rt.close()
@@ -97,13 +100,20 @@ def run(args) -> int:
           f"reference {ref['rays_per_point']} rays per point "
           f"({'cached' if ref['computed_rays_per_point'] == 0 else 'computed'}), "
           f"{ref['spp']} spp; relMSE eps = {summary['epsilon']['rel']:g} mean(ref)^2, "
-          f"reference noise floor {ref['noise_floor_relmse_glossy']:.3g}")
+          f"reference noise floor {ref['noise_floor_relmse_glossy']:.3g} (subtracted from "
+          f"every relMSE)")
     print(format_table(rows, SUMMARY_COLUMNS), end="")
     for r in summary["runs"]:
         params = ", ".join(f"{k}={v}" if not isinstance(v, (dict, list)) else
                            f"{k}=({len(v)} entries, see summary.json)"
                            for k, v in sorted(r["parameters"].items()))
         print(f"  {r['method']} at {r['budget_s']:g} s: effort {r['effort']:.4g} ({params})")
+    for r in summary["runs"]:
+        by = r["parameters"].get("rays_by_purpose")
+        if isinstance(by, dict):
+            total = max(1, sum(by.values()))
+            print(f"  {r['method']} at {r['budget_s']:g} s rays by purpose: " + ", ".join(
+                f"{k} {v} ({100 * v / total:.0f}%)" for k, v in by.items()))
     top = max(summary["budgets_s"])
     methods = list(dict.fromkeys(r["method"] for r in rows))
     table = {}
