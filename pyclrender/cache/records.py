@@ -43,7 +43,11 @@ def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_de
     if n == 0:
         return np.zeros((0, 3)), np.zeros(0), 0
     k = 0 if dscene.rt.oclgrind else -n % 4096  # the simulator compiles once; pads cost there
-    lo, hi = (np.asarray(b, np.float64) for b in dscene.scene.bounds())
+    bounds = getattr(dscene, "_pad_bounds", None)
+    if bounds is None:  # computed once a device scene (it walks every vertex)
+        bounds = dscene._pad_bounds = tuple(np.asarray(b, np.float64)
+                                            for b in dscene.scene.bounds())
+    lo, hi = bounds
     away = np.full((k, 3), 1.0 / np.sqrt(3.0))
     pads = (np.tile(hi + (hi - lo) + 1.0, (k, 1)), away, away, np.zeros(k), np.zeros(k))
     arrays = [np.concatenate([np.asarray(a, np.float64), p])

@@ -49,6 +49,13 @@ from .sdrc_lobe import derived_seed, glossy_pixels, probe_directions, sample_lob
 
 MAX_SAMPLES_PER_PIXEL = 4096
 INITIAL_TABLE_SLOTS = 1 << 14
+PILOT_STRIDE = 16  # every 16th glossy pixel probes for the hand-over decision
+PILOT_PROBES = 8
+# The pilot's pi R^2 over the pixels per record that placement then gives (coverage 0.5 and
+# neighbour clamping pack records closer than R): 8-21 on gloss-ladder at 256 px for the lobes
+# near the threshold (2.5 at the r_min floor); the smaller end, so that the pilot hands over
+# only what placement would hand over too.
+PILOT_SCALE = 6.0
 _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant per shape
 
 
@@ -251,6 +258,18 @@ class _SDRCRun:
         image = np.zeros((g.n, 3), np.float32)
         if len(P) == 0:
             return image
+        mat = g.material[P]
+        self.handed_materials = self._pilot(P, mat)
+        self.cached = ~self.handed_materials[mat]
+        P = self.pixels = P[self.cached]
+        self.traced = self.traced[:len(P)]
+        self.stored = self.stored[:len(P)]
+        self.rec_res = self.rec_res[:len(P)]
+        if len(P) == 0:
+            self.placement = None
+            self.cached = np.zeros(0, bool)
+            self.d_image_host = image
+            return self._hand_over(image)
         pos = g.position[P].astype(np.float64)
         nrm = g.shading_normal[P].astype(np.float64)
         fp = pixel_footprint(self.scene.camera, g.distance[P])
@@ -272,17 +291,54 @@ class _SDRCRun:
         mat = g.material[P]
         n_px = np.bincount(mat, minlength=len(self.scene.materials))
         n_rec = np.bincount(mat[rec], minlength=len(self.scene.materials))
-        self.handed_materials = (n_px > 0) & (n_px < self.o.handover_pixels_per_record
-                                              * np.maximum(n_rec, 1))
+        late = (n_px > 0) & (n_px < self.o.handover_pixels_per_record * np.maximum(n_rec, 1))
+        self.handed_materials |= late  # the pilot's estimate was too hopeful for these
         self.cached = ~self.handed_materials[mat]
         keep = self.cached[i]
         i, k, w = i[keep], k[keep], w[keep]
         self.pairs = len(i)
         self._shade_all(i, k, w)
-        image = self.d_image_host
-        if not self.cached.all():
-            handed = np.zeros(g.n, bool)
-            handed[P[~self.cached]] = True
+        return self._hand_over(self.d_image_host)
+
+    def _pilot(self, P: np.ndarray, mat: np.ndarray) -> np.ndarray:
+        """Materials to hand over to MC before any record is made: from every
+        PILOT_STRIDE-th glossy pixel, a few probe rays (depth 0) give d_min and so the radius
+        a record there would get; where pi R^2 (in pixels) is below PILOT_SCALE *
+        handover_pixels_per_record, records would hardly be shared. The check after placement
+        (pixels per placed record) catches what the pilot lets through."""
+        n_mat = len(self.scene.materials)
+        thr = self.o.handover_pixels_per_record
+        if thr <= 0 or len(P) == 0:
+            return np.zeros(n_mat, bool)
+        g = self.g
+        sub = np.arange(0, len(P), PILOT_STRIDE)
+        px = P[sub]
+        n = PILOT_PROBES
+        expo = np.maximum(1.0, self.n_eq[g.material[px]] / self.o.probe_widening)
+        dirs = probe_directions(g, px, expo, n).reshape(-1, 3)
+        ng = np.repeat(g.geometric_normal[px].astype(np.float64), n, axis=0)
+        up = np.einsum("ij,ij->i", dirs, ng) > 1e-4
+        t = np.full(len(dirs), np.inf)
+        samples = (1 << 29) + np.tile(np.arange(n), len(px))
+        _, t[up] = self._trace(np.repeat(g.position[px], n, axis=0)[up], ng[up], dirs[up],
+                               np.repeat(px, n)[up], samples[up], "probe", max_depth=0)
+        d_min = t.reshape(len(px), n).min(axis=1)
+        fp = pixel_footprint(self.scene.camera, g.distance[px])
+        r_px = np.clip(self.o.radius_scale * d_min * np.minimum(1.0, self.sigma[mat[sub]]) / fp,
+                       self.o.r_min_px, self.o.r_max_px)
+        est = np.zeros(n_mat)
+        for mi in np.unique(mat[sub]):  # a loop over materials, not pixels
+            est[mi] = np.median(np.pi * r_px[mat[sub] == mi] ** 2)
+        self.pilot_pixels_per_record = est
+        present = np.bincount(mat, minlength=n_mat) > 0
+        return present & (est < PILOT_SCALE * thr)
+
+    def _hand_over(self, image: np.ndarray) -> np.ndarray:
+        """MC for the pixels of handed-over materials."""
+        g = self.g
+        lobed = glossy_pixels(self.mat_records, g)
+        handed = lobed & (g.material >= 0) & self.handed_materials[np.maximum(g.material, 0)]
+        if handed.any():
             masked = dataclasses.replace(g, material=np.where(handed, g.material, -1)
                                          .astype(np.int32))
             t0 = time.perf_counter()
@@ -444,7 +500,9 @@ class _SDRCRun:
         per = {}
         mats = self.g.material[self.pixels] if len(self.pixels) else np.zeros(0, np.int64)
         rec_mat = mats[self.placement.point_index] if self.n_records else mats[:0]
-        for mi in np.unique(mats):
+        lobed = glossy_pixels(self.mat_records, self.g)
+        pilot = getattr(self, "pilot_pixels_per_record", np.zeros(len(self.scene.materials)))
+        for mi in np.unique(self.g.material[lobed]):
             m = self.scene.materials[mi]
             r = self.placement.radius[rec_mat == mi] if self.n_records else np.zeros(0)
             res = int(self.res_of_material[mi])
@@ -457,6 +515,7 @@ class _SDRCRun:
                            if hasattr(self, "handed_materials") else False,
                            "mean_radius": float(r.mean()) if len(r) else 0.0,
                            "cells_per_side": res,
+                           "pilot_pixels_per_record": round(float(pilot[mi]), 3),
                            "cell_width_rad": float(2.0 * np.sqrt(np.pi) / res)}
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
