@@ -57,8 +57,9 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
     assert len(rows) == len(csv_rows) and all(tuple(r) == COLUMNS for r in rows)
     for r in rows:
         assert r["time_s"] > 0 and r["rays"] > 0
-        assert all(math.isfinite(r[k]) and r[k] >= 0
-                   for k in ("relmse_glossy", "rmse_glossy", "relmse_beauty"))
+        # finite; the relMSEs less the reference's noise may dip below 0 at this tiny size
+        assert all(math.isfinite(r[k]) for k in ("relmse_glossy", "rmse_glossy", "relmse_beauty"))
+        assert r["rmse_glossy"] >= 0
     summary = json.loads((out / "summary.json").read_text())
     for m in a["methods"]:
         if m not in REGISTRY:  # reported as skipped, never faked

@@ -89,7 +89,7 @@ class SDRC:
         record).
     oversampling : int, default 8
         N = oversampling * M lobe directions a pixel integrates.
-    samples_per_cell : float, default 1
+    samples_per_cell : float, default 2
         K = max(1, round(samples_per_cell * sqrt(effort))): samples a cell averages before
         it stops being refilled.
     tolerance : float, default 1.0
@@ -125,7 +125,7 @@ class SDRC:
     name = "sdrc"
 
     def __init__(self, cells_per_effort: float = 2.0, oversampling: int = 8,
-                 samples_per_cell: float = 1.0, tolerance: float = 1.0,
+                 samples_per_cell: float = 2.0, tolerance: float = 1.0,
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
