@@ -97,10 +97,13 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
         assert r["seconds_per_ray"] == pytest.approx(r["time_s"] / r["rays"])
         if r["method"] == "mc":
             assert r["records_per_pixel"] == 0
-        if r["method"] == "sdrc":
-            assert r["records_per_pixel"] > 0
-            by = next(x for x in summary["runs"] if x["method"] == "sdrc")["parameters"]
-            assert set(by["rays_by_purpose"]) == {"seed", "probe", "miss", "fallback"}
+        if r["method"] == "sdrc":  # at 16 px its sharp lobes go to MC: records optional
+            assert r["records_per_pixel"] >= 0
+            by = next(x for x in summary["runs"] if x["method"] == "sdrc"
+                      and x["budget_s"] == r["budget_s"])["parameters"]
+            assert {"seed", "probe", "miss", "fallback"} <= set(by["rays_by_purpose"]) <= {
+                "seed", "probe", "miss", "fallback", "mc"}
+            assert sum(by["rays_by_purpose"].values()) == r["rays"]
     top_mc = max((r for r in rows if r["method"] == "mc"), key=lambda r: r["budget_s"])
     if top_mc["relmse_glossy"] > 0:  # MC is its own yardstick: one effective sample a path
         assert top_mc["effective_samples_per_path"] == pytest.approx(1.0)
