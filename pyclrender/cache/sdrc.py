@@ -110,9 +110,11 @@ class SDRC:
         Interleaved pixel subsets of the directional lazy evaluation.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
-    handover_pixels_per_record : float, default 3
+    handover_pixels_per_record : float, default 8
         A material whose glossy pixels number fewer than this many per record (sharp lobes:
-        radii of a pixel or so, so records are hardly shared) is handed over to MC.
+        radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
+        gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
+        gave 0.57 and 0.42 of MC's relMSE, 4.8 and 3.3 (Phong 30, Ward 0.1) 5.0 and 1.7 times.
     mc_rays_per_effort : float, default 16
         Rays per pixel of the MC that takes the handed-over materials (round(this * effort)).
     max_samples_per_record, max_total_samples : int, optional
@@ -129,7 +131,7 @@ class SDRC:
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 3.0,
+                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
                  mc_rays_per_effort: float = 16.0,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
