@@ -51,11 +51,12 @@ MAX_SAMPLES_PER_PIXEL = 4096
 INITIAL_TABLE_SLOTS = 1 << 14
 PILOT_STRIDE = 16  # every 16th glossy pixel probes for the hand-over decision
 PILOT_PROBES = 8
-# The pilot's pi R^2 over the pixels per record that placement then gives (coverage 0.5 and
-# neighbour clamping pack records closer than R): 8-21 on gloss-ladder at 256 px for the lobes
-# near the threshold (2.5 at the r_min floor); the smaller end, so that the pilot hands over
-# only what placement would hand over too.
-PILOT_SCALE = 6.0
+# The pilot's pi R^2 (harmonic mean over its pixels) over the pixels per record that placement
+# then gives (coverage 0.5 and neighbour clamping pack records closer than R): 6.4-9.7 on
+# gloss-ladder at 512 px. 5: what the pilot keeps is checked again after placement; what it
+# hands over saves its placement (chess's board at 512 px: 25 s of host placement, then handed
+# over anyway before the pilot used the harmonic mean).
+PILOT_SCALE = 5.0
 _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant per shape
 
 
@@ -305,7 +306,7 @@ class _SDRCRun:
     def _pilot(self, P: np.ndarray, mat: np.ndarray) -> np.ndarray:
         """Materials to hand over to MC before any record is made: from every
         PILOT_STRIDE-th glossy pixel, a few probe rays (depth 0) give d_min and so the radius
-        a record there would get; where pi R^2 (in pixels) is below PILOT_SCALE *
+        a record there would get; where pi R^2 (in pixels, harmonic mean) is below PILOT_SCALE *
         handover_pixels_per_record, records would hardly be shared. The check after placement
         (pixels per placed record) catches what the pilot lets through."""
         n_mat = len(self.scene.materials)
@@ -330,7 +331,9 @@ class _SDRCRun:
                        self.o.r_min_px, self.o.r_max_px)
         est = np.zeros(n_mat)
         for mi in np.unique(mat[sub]):  # a loop over materials, not pixels
-            est[mi] = np.median(np.pi * r_px[mat[sub] == mi] ** 2)
+            # records needed ~ sum over pixels of 1 / (pi R^2): the harmonic mean, so that the
+            # small radii near nearby geometry count (chess's board by its pieces)
+            est[mi] = 1.0 / np.mean(1.0 / (np.pi * r_px[mat[sub] == mi] ** 2))
         self.pilot_pixels_per_record = est
         present = np.bincount(mat, minlength=n_mat) > 0
         return present & (est < PILOT_SCALE * thr)
