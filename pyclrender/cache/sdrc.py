@@ -23,6 +23,10 @@ whose loop runs on the device (``kernels/sdrc.cl``).
    L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction that no record answers is traced from the
    pixel itself, so no pixel is left black (and a memory cap costs time, not correctness).
 
+4. Hand-over: a material whose records would serve fewer than ``handover_pixels_per_record``
+   pixels each is shaded by MC instead (sharp lobes, small images): a pilot of depth-0 probes
+   decides before placement, the pixels per placed record after it.
+
 N (directions a pixel integrates, cheap: O(1) lookups) is decoupled from M (the cache's
 directional resolution) and K (samples a cell averages); ``effort`` sets all three
 (:meth:`SDRC.schedule`).
