@@ -9,6 +9,16 @@ first use.
 """
 from __future__ import annotations
 
+from pathlib import Path as _Path
+
+# Run from a source checkout (``python -m pyclrender...`` or ``import pyclrender`` with the
+# project root as the working directory), this folder shadows the installed package, whose
+# subpackages kernels/, compression/ and scenes/ live beside it in the checkout (setup.cfg maps
+# them with package_dir): let the package look there too, so the checkout works as installed.
+_CHECKOUT = _Path(__file__).resolve().parent.parent
+if (_CHECKOUT / "setup.cfg").is_file() and (_CHECKOUT / "compression" / "lpca.py").is_file():
+    __path__.append(str(_CHECKOUT))
+
 # The stage package pyclrender/relight/ shares its name with the API function: import the (empty)
 # package first, then bind the name to the function; later imports of pyclrender.relight.session
 # find the package in sys.modules and leave this binding alone.

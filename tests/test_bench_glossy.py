@@ -298,3 +298,17 @@ def test_cli_runs_and_prints_the_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "bench glossy gloss-ladder 12x6" in text and "rays_per_point=" in text
     assert (tmp_path / "o" / "glossy.csv").is_file() and (tmp_path / "o" / "mc_0.05.exr").is_file()
+
+
+def test_calibration_never_asks_a_method_for_more_than_its_own_limit():
+    """A method that is very fast at a tiny size must not be calibrated past its own limit
+    (SHRC refuses efforts whose seed rays a record exceed MAX_SEED_RAYS)."""
+    from pyclrender.benchmarks.glossy import calibrate
+    from pyclrender.cache.shrc import MAX_SEED_RAYS, SHRC
+
+    model = calibrate(lambda effort: 1e-6 * effort, target_s=10.0, max_effort=50.0)
+    assert all(e <= 50.0 for e, _ in model.points)
+    assert model.effort_for(1e9) == 50.0
+    shrc = SHRC()
+    assert round(shrc.samples_per_effort * shrc.max_effort) <= MAX_SEED_RAYS
+    assert round(shrc.samples_per_effort * shrc.max_effort * 1.01) > MAX_SEED_RAYS

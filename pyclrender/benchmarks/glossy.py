@@ -141,11 +141,13 @@ def rmse(x: np.ndarray, ref: np.ndarray, mask: np.ndarray,
 
 class CostModel:
     """t = a + b * effort fitted to (effort, seconds) points by least squares on relative error
-    (weights 1/t), with a >= 0 and b > 0; efforts below ``min_effort`` are never predicted."""
+    (weights 1/t), with a >= 0 and b > 0; efforts outside [``min_effort``, ``max_effort``] are
+    never predicted (``max_effort``: the method's own limit, e.g. SHRC's seed rays a record)."""
 
-    def __init__(self, min_effort: float = 0.0):
+    def __init__(self, min_effort: float = 0.0, max_effort: float = MAX_EFFORT):
         self.points: list = []
         self.min_effort = float(min_effort)
+        self.max_effort = float(max_effort)
 
     def add(self, effort: float, seconds: float) -> None:
         self.points.append((float(effort), max(float(seconds), 1e-6)))
@@ -163,18 +165,19 @@ class CostModel:
         return 0.0, float(t[i] / e[i])
 
     def effort_for(self, seconds: float) -> float:
-        """The effort predicted to take ``seconds``, within [min_effort, MAX_EFFORT] (a run capped
-        at MAX_EFFORT finishes early and says so in its time)."""
+        """The effort predicted to take ``seconds``, within [min_effort, max_effort] (a run capped
+        at max_effort finishes early and says so in its time)."""
         a, b = self.fit()
-        return min(max((seconds - a) / b, self.min_effort), MAX_EFFORT)
+        return min(max((seconds - a) / b, self.min_effort), self.max_effort)
 
 
-def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6) -> CostModel:
+def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6,
+              max_effort: float = MAX_EFFORT) -> CostModel:
     """Warm up with effort 1 (program builds), then time runs whose effort moves towards
     ``target_s``. Shrinking the effort stops where it no longer saves time (a method's minimum
     work, MC's one ray per point): that effort becomes the model's floor."""
     run(1.0)
-    model, effort, last = CostModel(), 1.0, None
+    model, effort, last = CostModel(max_effort=max_effort), 1.0, None
     for _ in range(max_runs):
         t = run(effort)
         model.add(effort, t)
@@ -184,7 +187,7 @@ def calibrate(run: Callable[[float], float], target_s: float, max_runs: int = 6)
         if 0.5 * target_s <= t <= 2.0 * target_s:
             break
         last = (effort, t)
-        effort = min(effort * float(np.clip(target_s / max(t, 1e-4), 1 / 16, 16)), MAX_EFFORT)
+        effort = min(effort * float(np.clip(target_s / max(t, 1e-4), 1 / 16, 16)), max_effort)
     return model
 
 
@@ -204,7 +207,7 @@ def _timed_run(method, model: CostModel, budget: float, dscene, gbuf, seed: int)
         on_budget = abs(wall / budget - 1) <= RETRY_TOLERANCE
         if on_budget or len(attempts) == MAX_ATTEMPTS or effort <= model.min_effort:
             return res, effort, wall, attempts
-        effort = min(max(effort * budget / wall, model.min_effort), MAX_EFFORT)
+        effort = min(max(effort * budget / wall, model.min_effort), model.max_effort)
 
 
 def _material_rows(scene, gbuf, name, method, budget, img, ref, mask, eps, noise=None) -> list:
@@ -317,7 +320,9 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
     for m in dict.fromkeys([*sizing, *runnable]):
         objects[m] = get_method(m)
         say(f"calibrating {m}")
-        models[m] = calibrate(timer(objects[m]), cal_target)
+        models[m] = calibrate(timer(objects[m]), cal_target,
+                              max_effort=min(MAX_EFFORT, getattr(objects[m], "max_effort",
+                                                                 MAX_EFFORT)))
     rays = reference_rays or auto_reference_rays(models["mc"].effort_for(budgets[-1]),
                                                  mode["ref_factor"], mode["ref_min"])
     ref = glossy_reference(dscene, gbuf, rays, reference_spp or mode["spp"], seed=seed,

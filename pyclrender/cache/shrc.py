@@ -145,6 +145,12 @@ class SHRC:
             out[mi] = (need, use)
         return out
 
+    @property
+    def max_effort(self) -> float:
+        """The largest effort whose seed rays a record stay within MAX_SEED_RAYS (the equal-time
+        harness never asks for more)."""
+        return (MAX_SEED_RAYS - 0.5) / self.samples_per_effort
+
     def estimate(self, dscene, gbuf, effort: float, seed: int = 0) -> GlossyResult:
         self._check()
         effort = check_effort(effort)
