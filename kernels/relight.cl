@@ -20,9 +20,10 @@
  *   relight_cpca_diffuse   out[v] = P[c, 0] + sum_j w_vj P[c, j + 1]          (c = label[v])
  *   relight_cpca_glossy    out[v] = b[v] . (P[c, 0] + sum_j w_vj P[c, j + 1]), visible only
  *   relight_background_basis  per camera: Y(d) of the pixels whose rays escape
- *   relight_image          per pixel: vertex values interpolated with the hit's barycentrics,
- *                          or the SH environment where the ray escapes; linear RGBA float
- *                          (a = coverage) and 8-bit sRGB RGBA after 2**exposure
+ *   relight_image_surface  per hit pixel: vertex values interpolated with the hit's barycentrics
+ *   relight_image_background  per escaping pixel: the SH environment (or black)
+ *                          both write linear RGBA float (a = coverage) and 8-bit sRGB RGBA
+ *                          after 2**exposure
  */
 #include "brdf.h"
 #include "frame.h"
@@ -186,60 +187,93 @@ __kernel void relight_cpca_glossy(const uint n, const uint n_comp, __global cons
     vstore3(s, v, out);
 }
 
-/* Once per camera: Y_i(d) of every pixel whose ray escapes, stored plane by plane
- * (y_bg[i * n_pix + p]), so a frame's background is a dot product per pixel rather than the SH
- * recurrence (which was most of relight_image on PoCL). Pixels that hit are not written. */
-__kernel void relight_background_basis(const uint n_pix, __global const int *hit_tri,
+/* Once per camera: Y_i(d) of every pixel whose ray escapes, the bg_pix[j] (j < n_bg), stored
+ * plane by plane (y_bg[i * n_bg + j]) so neighbouring work items read neighbouring floats and a
+ * frame's background is a dot product per pixel rather than the SH recurrence. */
+__kernel void relight_background_basis(const uint n_bg, __global const int *bg_pix,
                                        __global const float *dirs, __global float *y_bg)
 {
-    const uint p = get_global_id(0);
-    if (p >= n_pix || hit_tri[p] >= 0) return;
+    const uint j = get_global_id(0);
+    if (j >= n_bg) return;
     float y[RELIGHT_NC];
-    const float3 d = vload3(p, dirs);
+    const float3 d = vload3(bg_pix[j], dirs);
     sh_eval(d.x, d.y, d.z, RELIGHT_LMAX, y);
-    for (int i = 0; i < RELIGHT_NC; ++i) y_bg[(size_t)i * n_pix + p] = y[i];
+    for (int i = 0; i < RELIGHT_NC; ++i) y_bg[(size_t)i * n_bg + j] = y[i];
 }
 
 /* round(255 * srgb_encode(x)) as the number of thresholds x reaches: thr[k - 1] is the linear
- * value whose encoding is (k - 0.5) / 255 (k = 1..255, ascending; the session computes them in
- * float64), found by an 8-step binary search. Exact to the threshold's float32 rounding, and
- * ~10x cheaper on PoCL than pow() for every channel; NaN and x <= 0 give 0. */
-inline uchar relight_srgb8(float x, __global const float *thr)
+ * value whose encoding is (k - 0.5) / 255 (k = 1..255, ascending, float64 in the session; thr[255]
+ * = +inf pads the table). x in [2**-13, 1) falls in one of 13 x 128 buckets by its exponent and
+ * top 7 mantissa bits; a bucket holds at most one threshold (the session checks), so lut[bucket] =
+ * the count at the bucket's start, plus one comparison, is the exact count (srgb_lut in
+ * session.py, tested against the search). thr[0] > 2**-13 and thr[254] < 1; NaN gives 0. */
+#define RELIGHT_SRGB_LO 0x1p-13f
+#define RELIGHT_SRGB_LO_BITS 0x39000000u
+inline uchar relight_srgb8(float x, __global const uchar *lut, __global const float *thr)
 {
-    uint lo = 0;
-    for (uint step = 128; step > 0; step >>= 1)
-        if (x >= thr[lo + step - 1]) lo += step;
-    return (uchar)lo;
+    if (!(x >= RELIGHT_SRGB_LO)) return 0;
+    if (x >= 1.0f) return 255;
+    const uint k = lut[(as_uint(x) - RELIGHT_SRGB_LO_BITS) >> 16];
+    return (uchar)(k + (x >= thr[k] ? 1u : 0u));
 }
 
-/* background: 1 to show the SH environment where rays escape (its band-limited radiance, from
- * y_bg of relight_background_basis), 0 for black; write_linear: 0 skips the float image.
- * scale = 2**exposure for the 8-bit image only; the linear one is unscaled. NaN, infinite
- * and negative values show as black in the 8-bit image, as tonemap_srgb does. */
-__kernel void relight_image(const uint n_pix, __global const int *hit_tri,
-                            __global const float *hit_uv, __global const int *faces, __global const float *vrad,
-                            __global const float *light, const int background,
-                            __global const float *y_bg, const float scale,
-                            __global const float *srgb_thr, const int write_linear,
-                            __global float *out_linear, __global uchar *out_rgba)
+/* Shared tail of the two image kernels: the float pixel (unscaled) and the 8-bit one after
+ * scale = 2**exposure; NaN, infinite and negative values show as black, as tonemap_srgb does. */
+inline void relight_store(const uint p, const float3 c, const float a, const float scale,
+                          __global const uchar *lut, __global const float *thr,
+                          const int write_linear, __global float *out_linear,
+                          __global uchar *out_rgba)
 {
-    const uint p = get_global_id(0);
-    if (p >= n_pix) return;
-    const int tri = hit_tri[p];
-    float3 c = (float3)(0.0f);
-    float a = 0.0f;
-    if (tri >= 0) {
-        const float2 uv = vload2(p, hit_uv);
-        c = (1.0f - uv.x - uv.y) * vload3(faces[3 * tri], vrad) +
-            uv.x * vload3(faces[3 * tri + 1], vrad) + uv.y * vload3(faces[3 * tri + 2], vrad);
-        a = 1.0f;
-    } else if (background) {
-        for (int i = 0; i < RELIGHT_NC; ++i) c += y_bg[(size_t)i * n_pix + p] * vload3(i, light);
-    }
     if (write_linear) vstore4((float4)(c, a), p, out_linear);
     float3 x = select(c, (float3)(0.0f), isnan(c) || isinf(c) || c < 0.0f);
     x *= scale;
-    const uchar4 px = (uchar4)(relight_srgb8(x.x, srgb_thr), relight_srgb8(x.y, srgb_thr),
-                               relight_srgb8(x.z, srgb_thr), (uchar)255);
+    const uchar4 px = (uchar4)(relight_srgb8(x.x, lut, thr), relight_srgb8(x.y, lut, thr),
+                               relight_srgb8(x.z, lut, thr), (uchar)255);
     vstore4(px, p, out_rgba);
+}
+
+/* The image in two launches over per-camera pixel lists, so a work group never mixes the two
+ * branches (PoCL runs both sides of a divergent branch for the whole vectorised group).
+ * relight_image_surface: the hit pixels surf_pix[j]: vertex values interpolated with the hit's
+ * barycentrics, a = 1. */
+__kernel void relight_image_surface(const uint n_surf, __global const int *surf_pix,
+                                    __global const int *hit_tri, __global const float *hit_uv,
+                                    __global const int *faces, __global const float *vrad,
+                                    const float scale, __global const uchar *srgb_lut,
+                                    __global const float *srgb_thr, const int write_linear,
+                                    __global float *out_linear, __global uchar *out_rgba)
+{
+    const uint j = get_global_id(0);
+    if (j >= n_surf) return;
+    const uint p = surf_pix[j];
+    const int tri = hit_tri[p];
+    const float2 uv = vload2(p, hit_uv);
+    const float3 c = (1.0f - uv.x - uv.y) * vload3(faces[3 * tri], vrad) +
+        uv.x * vload3(faces[3 * tri + 1], vrad) + uv.y * vload3(faces[3 * tri + 2], vrad);
+    relight_store(p, c, 1.0f, scale, srgb_lut, srgb_thr, write_linear, out_linear, out_rgba);
+}
+
+/* relight_image_background: the escaping pixels bg_pix[j]: the SH environment (its band-limited
+ * radiance, from y_bg of relight_background_basis) when background is 1, black otherwise; a = 0. */
+__kernel void relight_image_background(const uint n_bg, __global const int *bg_pix,
+                                       __global const float *light, const int background,
+                                       __global const float *y_bg, const float scale,
+                                       __global const uchar *srgb_lut,
+                                       __global const float *srgb_thr, const int write_linear,
+                                       __global float *out_linear, __global uchar *out_rgba)
+{
+    const uint j = get_global_id(0);
+    if (j >= n_bg) return;
+    /* scalar channels: PoCL vectorises these across work items better than float3 */
+    float r = 0.0f, g = 0.0f, b = 0.0f;
+    if (background) {
+        for (int i = 0; i < RELIGHT_NC; ++i) {
+            const float y = y_bg[(size_t)i * n_bg + j];
+            r += y * light[3 * i];
+            g += y * light[3 * i + 1];
+            b += y * light[3 * i + 2];
+        }
+    }
+    relight_store(bg_pix[j], (float3)(r, g, b), 0.0f, scale, srgb_lut, srgb_thr, write_linear, out_linear,
+                  out_rgba);
 }

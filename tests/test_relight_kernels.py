@@ -119,6 +119,11 @@ def test_each_kernel_matches_its_reference(rt, rng, kind, form):
     assert np.allclose(f.linear.reshape(-1, 4), want_lin, rtol=1e-5, atol=1e-6 * scale)
     diff = np.abs(f.rgba.reshape(-1, 4).astype(int) - want_rgba)
     assert diff.max() <= 1 and (diff > 0).mean() < 0.01   # 8-bit rounding at float boundaries
+    # the 8-bit image is exactly relight_srgb8's reference of the kernel's own float image
+    from pyclrender.relight.session import srgb8, srgb_lut
+    lin = f.linear.reshape(-1, 4)[:, :3]
+    x = np.where(np.isfinite(lin) & (lin >= 0), lin, np.float32(0)) * np.float32(2.0 ** 0.5)
+    assert np.array_equal(f.rgba.reshape(-1, 4)[:, :3], srgb8(x, *srgb_lut()))
 
 
 @pytest.mark.parametrize("kind, form", CASES)
@@ -187,3 +192,21 @@ def test_srgb_thresholds_give_tonemap_srgb():
     near = np.min(np.abs(x[:, None] - thr[None, :].astype(np.float64)), axis=1) < 1e-7
     assert np.array_equal(count[~near], want[~near])
     assert np.abs(count.astype(int) - want).max() <= 1
+
+
+def test_srgb_bucket_table_is_the_threshold_count():
+    """relight_srgb8's bucket table plus one comparison counts the thresholds exactly: at every
+    threshold and its float32 neighbours, at every bucket edge, and on a dense sweep."""
+    from pyclrender.relight.session import (SRGB_BUCKETS, SRGB_LO_BITS, srgb8, srgb_lut,
+                                            srgb_thresholds)
+    thr = srgb_thresholds()
+    lut, padded = srgb_lut(thr)
+    edges = ((np.arange(SRGB_BUCKETS + 1, dtype=np.uint32) << 16) + SRGB_LO_BITS).view(np.float32)
+    x = np.concatenate([thr, np.nextafter(thr, np.float32(0)), np.nextafter(thr, np.float32(2)),
+                        edges, np.nextafter(edges, np.float32(0)), np.float32([0, 1e-30, 1, 7]),
+                        np.geomspace(1e-6, 1.5, 400001).astype(np.float32)]).astype(np.float32)
+    want = np.searchsorted(thr, x, side="right")
+    assert np.array_equal(srgb8(x, lut, padded), want)
+    # a table that put two thresholds in one bucket is refused rather than silently wrong
+    with pytest.raises(AssertionError, match="two thresholds"):
+        srgb_lut(np.sort(np.append(thr[:-1], np.nextafter(thr[100], np.float32(1)))))

@@ -44,6 +44,34 @@ def srgb_thresholds() -> np.ndarray:
         np.float32)
 
 
+SRGB_LO_BITS = 0x39000000        # 2**-13 as float32 bits: RELIGHT_SRGB_LO in relight.cl
+SRGB_BUCKETS = (0x3F800000 - SRGB_LO_BITS) >> 16   # [2**-13, 1): 13 octaves x 128
+
+
+def srgb_lut(thr: Optional[np.ndarray] = None) -> tuple:
+    """(uint8 (1664,) bucket table, float32 (256,) thresholds padded with +inf) of relight_srgb8:
+    the 8-bit value of x in [2**-13, 1) is lut[b] + (x >= thr[lut[b]]), b = (bits(x) - bits(2**-13))
+    >> 16, exact because no bucket holds two thresholds (checked here)."""
+    thr = srgb_thresholds() if thr is None else thr
+    lo = ((np.arange(SRGB_BUCKETS, dtype=np.uint32) << 16) + SRGB_LO_BITS).view(np.float32)
+    hi = ((np.arange(1, SRGB_BUCKETS + 1, dtype=np.uint32) << 16) + SRGB_LO_BITS).view(np.float32)
+    lut = np.searchsorted(thr, lo, side="right")
+    inside = np.searchsorted(thr, hi, side="left") - lut    # thresholds in (lo, hi)
+    if not (thr[0] > lo[0] and thr[-1] < 1.0 and inside.max() <= 1):
+        raise AssertionError("sRGB bucket table: a bucket holds two thresholds")
+    return lut.astype(np.uint8), np.append(thr, np.float32(np.inf)).astype(np.float32)
+
+
+def srgb8(x: np.ndarray, lut: np.ndarray, thr_padded: np.ndarray) -> np.ndarray:
+    """numpy reference of relight_srgb8 (after the NaN/negative clamp): uint8 of float32 x."""
+    x = np.asarray(x, np.float32)
+    inb = (x >= np.float32(2.0 ** -13)) & (x < 1.0)
+    b = np.where(inb, (x.view(np.uint32).astype(np.int64) - SRGB_LO_BITS) >> 16, 0)
+    k = lut[b].astype(np.int64)
+    k = k + (x >= thr_padded[k])
+    return np.where(inb, k, np.where(x >= 1.0, 255, 0)).astype(np.uint8)
+
+
 @dataclass
 class Frame:
     """One relit image: 8-bit sRGB RGBA (H, W, 4), the linear RGBA float (H, W, 4; a = coverage)
@@ -120,7 +148,8 @@ class RelightSession:
             self.n_clusters = self.n_components = 0
             self.d_transfer = upload(data.transfer)
         self.d_light = cl.Buffer(ctx, cl.mem_flags.READ_ONLY, 4 * 3 * nc)
-        self.d_srgb = upload(srgb_thresholds())
+        lut, thr = srgb_lut()
+        self.d_srgb_lut, self.d_srgb = upload(lut, np.uint8), upload(thr)
         self.d_tmin = upload(np.zeros(1))                 # one ray interval for every ray
         self.d_tmax = upload(np.full(1, np.inf))
         self.d_vrad = zeros(4 * 3 * max(1, self.n_vertices))
@@ -149,6 +178,13 @@ class RelightSession:
         return cl.Buffer(self.rt.ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
                          hostbuf=np.zeros(max(1, int(nbytes)), np.uint8))
 
+    def _upload_ro(self, a: np.ndarray, dtype):
+        a = np.ascontiguousarray(a, dtype).reshape(-1)
+        if a.size == 0:
+            a = np.zeros(1, dtype)
+        return cl.Buffer(self.rt.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=a)
+
     def _kernel(self, name: str):
         return self.rt.kernel("relight.cl", name, self.defines)
 
@@ -172,8 +208,6 @@ class RelightSession:
             self.d_orig, self.d_dirs = zeros(12 * n), zeros(12 * n)
             self.d_hit_t, self.d_hit_tri, self.d_hit_uv = zeros(4 * n), zeros(4 * n), zeros(8 * n)
             self.d_linear, self.d_rgba = zeros(16 * n), zeros(4 * n)
-            # the background's SH basis per pixel (only escaping pixels are written and read)
-            self.d_ybg = zeros(4 * self.n_coeffs * n if self.background else 4)
             self._pixels = n
         cl.enqueue_copy(q, self.d_orig, orig)
         cl.enqueue_copy(q, self.d_dirs, dirs)
@@ -189,8 +223,18 @@ class RelightSession:
                          self.d_tmax, np.uint32(0), self.d_hit_t, self.d_hit_tri, self.d_hit_uv)
             self._launch(self._kernel("relight_mark_visible"), n, self.d_hit_tri, self.d_faces,
                          self.d_mask)
+        # the pixel lists of the two image kernels (once per camera; n int32 read back)
+        hit = np.empty(n, np.int32)
+        cl.enqueue_copy(q, hit, self.d_hit_tri)
+        surf = np.flatnonzero(hit >= 0).astype(np.int32)
+        bg = np.flatnonzero(hit < 0).astype(np.int32)
+        self.n_surf, self.n_bg = len(surf), len(bg)
+        self.d_surf_pix = self._upload_ro(surf, np.int32)
+        self.d_bg_pix = self._upload_ro(bg, np.int32)
+        # the background's SH basis of the escaping pixels, plane by plane
+        self.d_ybg = self._zeros(4 * self.n_coeffs * self.n_bg if self.background else 4)
         if self.background:
-            self._launch(self._kernel("relight_background_basis"), n, self.d_hit_tri,
+            self._launch(self._kernel("relight_background_basis"), self.n_bg, self.d_bg_pix,
                          self.d_dirs, self.d_ybg)
         if self.kind == "glossy":
             eye = np.asarray(camera.eye, np.float32)
@@ -255,10 +299,13 @@ class RelightSession:
         else:
             self._launch(self._kernel("relight_diffuse"), nv, self.d_transfer, self.d_light,
                          self.d_vrad)
-        self._launch(self._kernel("relight_image"), self._pixels, self.d_hit_tri, self.d_hit_uv,
-                     self.d_faces, self.d_vrad, self.d_light,
-                     np.int32(self.background), self.d_ybg, np.float32(2.0 ** float(exposure)),
-                     self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
+        scale = np.float32(2.0 ** float(exposure))
+        self._launch(self._kernel("relight_image_surface"), self.n_surf, self.d_surf_pix,
+                     self.d_hit_tri, self.d_hit_uv, self.d_faces, self.d_vrad, scale,
+                     self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
+        self._launch(self._kernel("relight_image_background"), self.n_bg, self.d_bg_pix,
+                     self.d_light, np.int32(self.background), self.d_ybg, scale,
+                     self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
         q.finish()
         t2 = time.perf_counter()
         h, w = self.camera.height, self.camera.width
