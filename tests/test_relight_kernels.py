@@ -149,7 +149,7 @@ def test_session_images_equal_host_relighting(rt, rng, kind, form):
 
 def test_rotation_turns_the_environment(rt, rng):
     """A frame with the lighting rotated by the session equals one given the rotated lighting."""
-    from pyclrender.prt.lighting import rotate_lighting, rotation_about_y
+    from pyclrender.prt.lighting import rotate_lighting, rotation_about_y, sh_rotation_matrix
     data, cam, s = make("diffuse", "prt", rt, rng)
     light = lighting(rng)[:NC]
     a = s.frame(light, rotation_deg=75.0, linear=True).linear
@@ -157,6 +157,10 @@ def test_rotation_turns_the_environment(rt, rng):
     c = s.frame(light, linear=True).linear
     assert np.allclose(a, b, rtol=1e-5, atol=1e-6)
     assert np.abs(a - c).max() > 0.05
+    # the session's Fourier series of the rotation is the quadrature's matrix at any angle
+    for deg in (0.0, 1e-3, 33.0, 75.0, 180.0, -271.5, 1000.0):
+        want = sh_rotation_matrix(rotation_about_y(deg), s.order)
+        assert np.abs(s.rotation_about_y(deg) - want).max() < 1e-12, deg
 
 
 def test_bad_lighting_is_refused(rt, rng):

@@ -27,7 +27,7 @@ from ..accel.device_bvh import DeviceBVH
 from ..core.launch import global_size, local_size_for
 from ..device import Runtime
 from ..prt.compressed import CompressedData, load_compressed
-from ..prt.lighting import rotate_lighting, rotation_about_y
+from ..prt.lighting import rotation_about_y, sh_rotation_matrix
 from ..prt.relight import brdf_quadrature, camera_rays
 from ..prt.spec import parse_material
 from ..prt.storage import PRTData, load_transfer
@@ -261,8 +261,30 @@ class RelightSession:
                              f"got {light.shape}")
         light = light[:self.n_coeffs]
         if rotation_deg:
-            light = rotate_lighting(light, rotation_about_y(rotation_deg))
+            light = self.rotation_about_y(rotation_deg) @ light
         return np.ascontiguousarray(light, np.float32)
+
+    def rotation_about_y(self, degrees: float) -> np.ndarray:
+        """(L**2, L**2) SH rotation of the lighting about +y (float64), the same matrix as
+        ``sh_rotation_matrix(rotation_about_y(degrees), L)`` from its Fourier series in the angle:
+        band l's entries are trigonometric polynomials of degree l, so 2 L - 1 rotations sampled
+        once per session give them exactly (to rounding), and a frame costs a few 25x25 sums
+        instead of a quadrature (1.4 ms a frame on the host before)."""
+        if getattr(self, "_rot_series", None) is None:
+            lmax = self.order - 1
+            n = 2 * lmax + 1
+            a = 2.0 * np.pi * np.arange(n) / n
+            d = np.stack([sh_rotation_matrix(rotation_about_y(math.degrees(t)), self.order)
+                          for t in a])
+            k = np.arange(lmax + 1)[:, None]
+            cos_w, sin_w = np.cos(k * a) * 2.0 / n, np.sin(k * a) * 2.0 / n
+            cos_w[0] /= 2.0
+            self._rot_series = (np.einsum("kj,jab->kab", cos_w, d),
+                                np.einsum("kj,jab->kab", sin_w, d))
+        c, s = self._rot_series
+        t = math.radians(float(degrees))
+        k = np.arange(len(c))
+        return np.einsum("k,kab->ab", np.cos(k * t), c) + np.einsum("k,kab->ab", np.sin(k * t), s)
 
     def frame(self, lighting: np.ndarray, rotation_deg: float = 0.0, exposure: float = 0.0,
               rgba: bool = True, linear: bool = False) -> Frame:
