@@ -211,10 +211,11 @@ __kernel void relight_background_basis(const uint n_bg, __global const int *bg_p
 #define RELIGHT_SRGB_LO_BITS 0x39000000u
 inline uchar relight_srgb8(float x, __global const uchar *lut, __global const float *thr)
 {
-    if (!(x >= RELIGHT_SRGB_LO)) return 0;
-    if (x >= 1.0f) return 255;
-    const uint k = lut[(as_uint(x) - RELIGHT_SRGB_LO_BITS) >> 16];
-    return (uchar)(k + (x >= thr[k] ? 1u : 0u));
+    /* branch-free (selects), so PoCL keeps the work items of a group in vector lanes */
+    const float xc = clamp(x, RELIGHT_SRGB_LO, 0x1.fffffep-1f);
+    const uint k = lut[(as_uint(xc) - RELIGHT_SRGB_LO_BITS) >> 16];
+    const uint v = k + (xc >= thr[k] ? 1u : 0u);
+    return (uchar)(x >= 1.0f ? 255u : (x >= RELIGHT_SRGB_LO ? v : 0u));
 }
 
 /* Shared tail of the two image kernels: the float pixel (unscaled) and the 8-bit one after
@@ -276,4 +277,51 @@ __kernel void relight_image_background(const uint n_bg, __global const int *bg_p
     }
     relight_store(bg_pix[j], (float3)(r, g, b), 0.0f, scale, srgb_lut, srgb_thr, write_linear, out_linear,
                   out_rgba);
+}
+
+/* Approximate background (session background_step = g >= 2): the exact SH environment on a
+ * coarse screen grid of nodes (every g-th pixel in x and y, the last row and column included;
+ * basis from relight_background_basis over the node pixels), then bilinear interpolation per
+ * escaping pixel. The band-limited environment is smooth at the scale of a few pixels, so the
+ * error is far below an 8-bit step (the tests bound it); 1/g**2 of the dot products a frame.
+ * relight_background_nodes: rad[j] = Y(node j) . l. */
+__kernel void relight_background_nodes(const uint n_nodes, __global const float *light,
+                                       __global const float *y_nodes, __global float *rad)
+{
+    const uint j = get_global_id(0);
+    if (j >= n_nodes) return;
+    float r = 0.0f, g = 0.0f, b = 0.0f;
+    for (int i = 0; i < RELIGHT_NC; ++i) {
+        const float y = y_nodes[(size_t)i * n_nodes + j];
+        r += y * light[3 * i];
+        g += y * light[3 * i + 1];
+        b += y * light[3 * i + 2];
+    }
+    vstore3((float3)(r, g, b), j, rad);
+}
+
+/* The escaping pixels bg_pix[j] of a width-wide image from the node grid (gw nodes a row, node
+ * (gx, gy) at pixel (min(gx g, width - 1), min(gy g, height - 1))); a = 0. */
+__kernel void relight_image_background_grid(const uint n_bg, __global const int *bg_pix,
+                                            const uint width, const uint height, const uint step,
+                                            const uint gw, const uint gh,
+                                            __global const float *rad, const float scale,
+                                            __global const uchar *srgb_lut,
+                                            __global const float *srgb_thr,
+                                            const int write_linear, __global float *out_linear,
+                                            __global uchar *out_rgba)
+{
+    const uint j = get_global_id(0);
+    if (j >= n_bg) return;
+    const uint p = bg_pix[j], x = p % width, y = p / width;
+    const uint gx0 = x / step, gy0 = y / step;
+    const uint gx1 = min(gx0 + 1, gw - 1), gy1 = min(gy0 + 1, gh - 1);
+    const uint x0 = gx0 * step, y0 = gy0 * step;
+    const uint x1 = min(x0 + step, width - 1), y1 = min(y0 + step, height - 1);
+    const float tx = x1 > x0 ? (float)(x - x0) / (float)(x1 - x0) : 0.0f;
+    const float ty = y1 > y0 ? (float)(y - y0) / (float)(y1 - y0) : 0.0f;
+    const float3 top = mix(vload3(gy0 * gw + gx0, rad), vload3(gy0 * gw + gx1, rad), tx);
+    const float3 bot = mix(vload3(gy1 * gw + gx0, rad), vload3(gy1 * gw + gx1, rad), tx);
+    relight_store(p, mix(top, bot, ty), 0.0f, scale, srgb_lut, srgb_thr, write_linear,
+                  out_linear, out_rgba);
 }

@@ -214,3 +214,37 @@ def test_srgb_bucket_table_is_the_threshold_count():
     # a table that put two thresholds in one bucket is refused rather than silently wrong
     with pytest.raises(AssertionError, match="two thresholds"):
         srgb_lut(np.sort(np.append(thr[:-1], np.nextafter(thr[100], np.float32(1)))))
+
+
+@pytest.mark.parametrize("step", [2, 4])
+def test_background_grid_is_close_to_the_exact_background(rt, rng, step):
+    """background_step >= 2 (exact SH sum on every step-th pixel, bilinear between) against the
+    exact sum at every pixel: the surface is unchanged, the band-limited environment's error is
+    below one 8-bit step. 0.25 degree a pixel, as at 160 pixels over 40 degrees."""
+    from pyclrender.scene.camera import Camera
+    size = (24, 16) if rt.oclgrind else (96, 64)
+    data, cam, exact = make("diffuse", "prt", rt, rng, size=size)
+    fov = 0.25 * size[1]   # pulled back so the sphere still covers part of the view
+    eye = np.add(cam.target, np.subtract(cam.eye, cam.target) * (cam.fov / fov))
+    narrow = Camera(eye=tuple(eye), target=cam.target, up=cam.up, fov=fov, width=size[0],
+                    height=size[1])
+    exact.set_camera(narrow)
+    grid = RelightSession(rt, data, narrow, background_step=step)
+    light = lighting(rng)[:NC]
+    a = exact.frame(light, rotation_deg=40.0, exposure=0.5, linear=True)
+    b = grid.frame(light, rotation_deg=40.0, exposure=0.5, linear=True)
+    hit = a.linear[..., 3] > 0
+    assert 0.05 < hit.mean() < 0.95
+    assert np.array_equal(a.linear[hit], b.linear[hit]) and np.array_equal(a.rgba[hit], b.rgba[hit])
+    err = np.abs(a.linear[~hit] - b.linear[~hit]).max()
+
+    def encode(x):   # sRGB encoding in float64, before rounding to 8 bits
+        x = np.clip(np.asarray(x, np.float64) * 2 ** 0.5, 0, 1)
+        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    enc_err = np.abs(encode(a.linear[~hit][:, :3]) - encode(b.linear[~hit][:, :3])).max()
+    assert 0 < err and enc_err < 0.5 / 255     # below half an 8-bit step after encoding
+    assert np.abs(a.rgba.astype(int) - b.rgba).max() <= 1
+    print(f"step {step}: max background error {err:.3g} of {np.abs(a.linear).max():.3g}, "
+          f"encoded {enc_err * 255:.3g} of an 8-bit step")
+    with pytest.raises(ValueError, match="background_step"):
+        RelightSession(rt, data, narrow, background_step=0)

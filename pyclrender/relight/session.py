@@ -100,6 +100,10 @@ class RelightSession:
     camera : Camera
     background : bool, default=True
         Show the (band-limited) environment where rays escape; black otherwise.
+    background_step : int, default=1
+        1: the environment's exact SH sum at every escaping pixel. g >= 2: the exact sum on a
+        grid of every g-th pixel, bilinear in between (1/g**2 of the work; an approximation
+        well below an 8-bit step for g = 4, see the tests); the surface is exact either way.
     fold : bool, default=True
         Glossy transfer matrices: fold b(wo) into them once per camera (t = M^T b, then a frame
         is t . l, as cheap as diffuse) instead of b . (M l) every frame (the same numbers up to
@@ -107,8 +111,11 @@ class RelightSession:
     """
 
     def __init__(self, rt: Runtime, data: Union[PRTData, CompressedData], camera,
-                 background: bool = True, fold: bool = True):
+                 background: bool = True, fold: bool = True, background_step: int = 1):
         self.rt, self.data, self.background = rt, data, bool(background)
+        if not isinstance(background_step, (int, np.integer)) or not 1 <= background_step <= 64:
+            raise ValueError(f"background_step must be an integer 1..64, got {background_step!r}")
+        self.background_step = int(background_step)
         self.compressed = isinstance(data, CompressedData)
         self.form = "cpca" if self.compressed else "prt"
         if self.compressed:
@@ -231,11 +238,24 @@ class RelightSession:
         self.n_surf, self.n_bg = len(surf), len(bg)
         self.d_surf_pix = self._upload_ro(surf, np.int32)
         self.d_bg_pix = self._upload_ro(bg, np.int32)
-        # the background's SH basis of the escaping pixels, plane by plane
-        self.d_ybg = self._zeros(4 * self.n_coeffs * self.n_bg if self.background else 4)
+        # the background's SH basis, plane by plane: of the escaping pixels (exact), or of the
+        # grid nodes (background_step >= 2)
+        g = self.background_step
+        if g > 1:
+            w, h = camera.width, camera.height
+            xs = np.minimum(np.arange(-(-(w - 1) // g) + 1) * g, w - 1)
+            ys = np.minimum(np.arange(-(-(h - 1) // g) + 1) * g, h - 1)
+            self.grid = (len(xs), len(ys))
+            basis_pix = (ys[:, None] * w + xs[None, :]).reshape(-1).astype(np.int32)
+            self.d_basis_pix = self._upload_ro(basis_pix, np.int32)
+            self.d_bgrad = self._zeros(12 * len(basis_pix))
+        else:
+            basis_pix, self.d_basis_pix = bg, self.d_bg_pix
+        self.n_basis = len(basis_pix)
+        self.d_ybg = self._zeros(4 * self.n_coeffs * self.n_basis if self.background else 4)
         if self.background:
-            self._launch(self._kernel("relight_background_basis"), self.n_bg, self.d_bg_pix,
-                         self.d_dirs, self.d_ybg)
+            self._launch(self._kernel("relight_background_basis"), self.n_basis,
+                         self.d_basis_pix, self.d_dirs, self.d_ybg)
         if self.kind == "glossy":
             eye = np.asarray(camera.eye, np.float32)
             mat = parse_material(self.material)
@@ -325,9 +345,20 @@ class RelightSession:
         self._launch(self._kernel("relight_image_surface"), self.n_surf, self.d_surf_pix,
                      self.d_hit_tri, self.d_hit_uv, self.d_faces, self.d_vrad, scale,
                      self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
-        self._launch(self._kernel("relight_image_background"), self.n_bg, self.d_bg_pix,
-                     self.d_light, np.int32(self.background), self.d_ybg, scale,
-                     self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
+        if self.background_step > 1 and self.background:
+            self._launch(self._kernel("relight_background_nodes"), self.n_basis, self.d_light,
+                         self.d_ybg, self.d_bgrad)
+            self._launch(self._kernel("relight_image_background_grid"), self.n_bg,
+                         self.d_bg_pix, np.uint32(self.camera.width),
+                         np.uint32(self.camera.height), np.uint32(self.background_step),
+                         np.uint32(self.grid[0]), np.uint32(self.grid[1]), self.d_bgrad, scale,
+                         self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear,
+                         self.d_rgba)
+        else:
+            self._launch(self._kernel("relight_image_background"), self.n_bg, self.d_bg_pix,
+                         self.d_light, np.int32(self.background), self.d_ybg, scale,
+                         self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear,
+                         self.d_rgba)
         q.finish()
         t2 = time.perf_counter()
         h, w = self.camera.height, self.camera.width
@@ -385,10 +416,11 @@ def load_data(path) -> Union[PRTData, CompressedData]:
 
 
 def open_session(rt: Runtime, path, camera=None, width: int = 640, height: int = 360,
-                 fov: float = 40.0, background: bool = True, fold: bool = True) -> RelightSession:
+                 fov: float = 40.0, background: bool = True, fold: bool = True,
+                 background_step: int = 1) -> RelightSession:
     """A session on the folder ``path``; without a camera, the mesh framed from +z."""
     from .orbit import framing_camera
     data = load_data(path)
     if camera is None:
         camera = framing_camera(data.mesh.vertices, fov, width, height)
-    return RelightSession(rt, data, camera, background, fold)
+    return RelightSession(rt, data, camera, background, fold, background_step)
