@@ -313,8 +313,12 @@ __kernel void relight_image_background_grid(const uint n_bg, __global const int 
 {
     const uint j = get_global_id(0);
     if (j >= n_bg) return;
-    const uint p = bg_pix[j], x = p % width, y = p / width;
-    const uint gx0 = x / step, gy0 = y / step;
+    /* integer division has no vector instruction on CPUs: divide in float, exact here since
+     * p < 2**24 and (p + 0.5) / width stays > 0.5 / width away from an integer */
+    const uint p = bg_pix[j];
+    const uint y = (uint)(((float)p + 0.5f) / (float)width), x = p - y * width;
+    const float inv_step = 1.0f / (float)step;
+    const uint gx0 = (uint)(((float)x + 0.5f) * inv_step), gy0 = (uint)(((float)y + 0.5f) * inv_step);
     const uint gx1 = min(gx0 + 1, gw - 1), gy1 = min(gy0 + 1, gh - 1);
     const uint x0 = gx0 * step, y0 = gy0 * step;
     const uint x1 = min(x0 + step, width - 1), y1 = min(y0 + step, height - 1);

@@ -44,6 +44,11 @@ def test_bench_relight_writes_its_table_and_reuses_the_cache(pocl, tmp_path, cap
         assert np.isclose(parts, float(r["frame_ms"]), rtol=1e-3)   # the median frame's split
         assert (r["clusters"], r["components"]) == (("4", "2") if r["form"] == "cpca"
                                                     else ("0", "0"))
+        # per-kernel ms of a profiled pass: the frame's kernels, each timed
+        kms = dict(kv.split("=") for kv in r["kernel_ms"].split(";"))
+        assert {"relight_image_surface", "relight_image_background"} <= set(kms)
+        assert ("relight_cpca_project" in kms) == (r["form"] == "cpca")
+        assert all(float(v) > 0 for v in kms.values()) and r["background_step"] == "1"
     assert main(args) == 0                       # second run: nothing computed again
     second = capsys.readouterr().err
     assert "computing" not in second and "compressing" not in second

@@ -24,7 +24,7 @@ from ..relight.session import RelightSession
 
 COLUMNS = ("mesh", "type", "order", "form", "clusters", "components", "width", "height", "device",
            "frame_ms", "fps", "camera_move_ms", "lighting_ms", "kernels_ms", "readback_ms",
-           "frames", "lpca_iterations", "lpca_init")
+           "frames", "lpca_iterations", "lpca_init", "background_step", "kernel_ms")
 
 
 def cache_dir() -> Path:
@@ -79,7 +79,14 @@ def time_session(session: RelightSession, light: np.ndarray, frames: int, moves:
     for i in range(moves):
         moves_ms.append(1e3 * session.set_camera(orbit(base, yaw=10.0 * (i + 1))))
     session.set_camera(base)
-    return {"frame_ms": med["total_ms"], "fps": 1e3 / med["total_ms"],
+    # per-kernel wall ms, mean of a second pass with every launch waited for (kept apart from
+    # the frame times above, which let the queue run freely)
+    session.kernel_ms = {}
+    for i in range(frames):
+        session.frame(light, rotation_deg=360.0 * i / frames)
+    kernel_ms = ";".join(f"{k}={v / frames:.2f}" for k, v in session.kernel_ms.items())
+    session.kernel_ms = None
+    return {"kernel_ms": kernel_ms, "frame_ms": med["total_ms"], "fps": 1e3 / med["total_ms"],
             "camera_move_ms": statistics.median(moves_ms), "lighting_ms": med["lighting_ms"],
             "kernels_ms": med["kernels_ms"], "readback_ms": med["readback_ms"], "frames": frames}
 
@@ -88,7 +95,7 @@ def bench_relight(rt: Runtime, mesh_path: Path, light_for: Callable[[int], np.nd
                   sizes: Sequence[tuple], order: int = 5, samples: int = 256,
                   clusters: int = 256, components: int = 8, lpca_iter: int = 3,
                   lpca_init: str = "random", frames: int = 30, moves: int = 3,
-                  fold: bool = True, cache: Optional[Path] = None,
+                  fold: bool = True, cache: Optional[Path] = None, background_step: int = 1,
                   progress: Callable[[str], None] = lambda s: None) -> list:
     """Rows of :data:`COLUMNS`: diffuse .prt, glossy .prt and glossy .cpca at every size."""
     cache = Path(cache) if cache is not None else cache_dir()
@@ -107,14 +114,16 @@ def bench_relight(rt: Runtime, mesh_path: Path, light_for: Callable[[int], np.nd
         for w, h in sizes:
             cam = framing_camera(data.mesh.vertices, 40.0, w, h)
             if session is None:
-                session = RelightSession(rt, data, cam, fold=fold)
+                session = RelightSession(rt, data, cam, fold=fold,
+                                         background_step=background_step)
             else:
                 session.set_camera(cam)
             d = session.describe()
             progress(f"timing {d['type']} {d['form']} at {w}x{h}")
             row = {"mesh": Path(mesh_path).name, "type": d["type"], "order": d["order"],
                    "form": d["form"], "clusters": d["clusters"], "components": d["components"],
-                   "width": w, "height": h, "device": rt.name}
+                   "width": w, "height": h, "device": rt.name,
+                   "background_step": background_step}
             row.update(time_session(session, light_for(d["order"]), frames, moves))
             if d["form"] == "cpca":
                 row.update({"lpca_iterations": int(data.meta["iterations"]),
@@ -122,3 +131,41 @@ def bench_relight(rt: Runtime, mesh_path: Path, light_for: Callable[[int], np.nd
             rows.append(row)
         del session, data
     return rows
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m pyclrender.benchmarks.relight [--sizes WxH,..] [--background-steps 1,4]
+    [--frames N] [--device D]``: ``bench relight``'s rows (default mesh, map and cache) for each
+    background step, side by side in one run, with the per-kernel times."""
+    import argparse
+
+    from ..device import get_runtime
+    from ..prt.lighting import parse_environment
+    ap = argparse.ArgumentParser(prog="python -m pyclrender.benchmarks.relight")
+    ap.add_argument("--sizes", default="640x360,1280x720")
+    ap.add_argument("--background-steps", default="1,4")
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--device", default="pocl")
+    ap.add_argument("--mesh", default="../shared/data/meshes/horse.ply")
+    ap.add_argument("--env", default="../shared/data/envmaps/noon_grass_1k.hdr")
+    a = ap.parse_args(argv)
+    try:
+        sizes = [tuple(int(v) for v in t.split("x")) for t in a.sizes.split(",")]
+        steps = [int(v) for v in a.background_steps.split(",")]
+    except ValueError:
+        ap.error(f"--sizes {a.sizes!r} / --background-steps {a.background_steps!r}: "
+                 "WxH,... and integers")
+    rt = get_runtime(a.device)
+    light, _ = parse_environment(a.env, 8)
+    for step in steps:
+        for row in bench_relight(rt, Path(a.mesh), lambda order: light[:order * order], sizes,
+                                 frames=a.frames, moves=1, background_step=step):
+            print(f"step {step} {row['type']:7s} {row['form']:4s} {row['width']}x{row['height']}"
+                  f" frame {row['frame_ms']:.1f} ms ({row['fps']:.1f} fps; lighting "
+                  f"{row['lighting_ms']:.2f}, kernels {row['kernels_ms']:.1f}, readback "
+                  f"{row['readback_ms']:.2f}) | {row['kernel_ms']}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

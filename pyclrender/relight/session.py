@@ -113,6 +113,7 @@ class RelightSession:
     def __init__(self, rt: Runtime, data: Union[PRTData, CompressedData], camera,
                  background: bool = True, fold: bool = True, background_step: int = 1):
         self.rt, self.data, self.background = rt, data, bool(background)
+        self.kernel_ms: Optional[dict] = None   # a dict: per-kernel wall ms (serialises launches)
         if not isinstance(background_step, (int, np.integer)) or not 1 <= background_step <= 64:
             raise ValueError(f"background_step must be an integer 1..64, got {background_step!r}")
         self.background_step = int(background_step)
@@ -200,7 +201,16 @@ class RelightSession:
             return
         limit = knl.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, self.rt.device)
         ls = local_size_for(self.rt, knl, min(LOCAL_SIZE, int(limit)))
+        if self.kernel_ms is None:
+            knl(self.rt.queue, (global_size(n, ls),), ls, np.uint32(n), *args)
+            return
+        # profiling (kernel_ms a dict): each launch waited for, wall ms per kernel name
+        self.rt.queue.finish()
+        t0 = time.perf_counter()
         knl(self.rt.queue, (global_size(n, ls),), ls, np.uint32(n), *args)
+        self.rt.queue.finish()
+        name = knl.function_name
+        self.kernel_ms[name] = self.kernel_ms.get(name, 0.0) + 1e3 * (time.perf_counter() - t0)
 
     # -- camera ----------------------------------------------------------------------------
     def set_camera(self, camera) -> float:
