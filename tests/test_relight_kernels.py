@@ -119,6 +119,11 @@ def test_each_kernel_matches_its_reference(rt, rng, kind, form):
     assert np.allclose(f.linear.reshape(-1, 4), want_lin, rtol=1e-5, atol=1e-6 * scale)
     diff = np.abs(f.rgba.reshape(-1, 4).astype(int) - want_rgba)
     assert diff.max() <= 1 and (diff > 0).mean() < 0.01   # 8-bit rounding at float boundaries
+    # the 8-bit image is exactly relight_srgb8's reference of the kernel's own float image
+    from pyclrender.relight.session import srgb8, srgb_lut
+    lin = f.linear.reshape(-1, 4)[:, :3]
+    x = np.where(np.isfinite(lin) & (lin >= 0), lin, np.float32(0)) * np.float32(2.0 ** 0.5)
+    assert np.array_equal(f.rgba.reshape(-1, 4)[:, :3], srgb8(x, *srgb_lut()))
 
 
 @pytest.mark.parametrize("kind, form", CASES)
@@ -144,7 +149,7 @@ def test_session_images_equal_host_relighting(rt, rng, kind, form):
 
 def test_rotation_turns_the_environment(rt, rng):
     """A frame with the lighting rotated by the session equals one given the rotated lighting."""
-    from pyclrender.prt.lighting import rotate_lighting, rotation_about_y
+    from pyclrender.prt.lighting import rotate_lighting, rotation_about_y, sh_rotation_matrix
     data, cam, s = make("diffuse", "prt", rt, rng)
     light = lighting(rng)[:NC]
     a = s.frame(light, rotation_deg=75.0, linear=True).linear
@@ -152,6 +157,10 @@ def test_rotation_turns_the_environment(rt, rng):
     c = s.frame(light, linear=True).linear
     assert np.allclose(a, b, rtol=1e-5, atol=1e-6)
     assert np.abs(a - c).max() > 0.05
+    # the session's Fourier series of the rotation is the quadrature's matrix at any angle
+    for deg in (0.0, 1e-3, 33.0, 75.0, 180.0, -271.5, 1000.0):
+        want = sh_rotation_matrix(rotation_about_y(deg), s.order)
+        assert np.abs(s.rotation_about_y(deg) - want).max() < 1e-12, deg
 
 
 def test_bad_lighting_is_refused(rt, rng):
@@ -187,3 +196,55 @@ def test_srgb_thresholds_give_tonemap_srgb():
     near = np.min(np.abs(x[:, None] - thr[None, :].astype(np.float64)), axis=1) < 1e-7
     assert np.array_equal(count[~near], want[~near])
     assert np.abs(count.astype(int) - want).max() <= 1
+
+
+def test_srgb_bucket_table_is_the_threshold_count():
+    """relight_srgb8's bucket table plus one comparison counts the thresholds exactly: at every
+    threshold and its float32 neighbours, at every bucket edge, and on a dense sweep."""
+    from pyclrender.relight.session import (SRGB_BUCKETS, SRGB_LO_BITS, srgb8, srgb_lut,
+                                            srgb_thresholds)
+    thr = srgb_thresholds()
+    lut, padded = srgb_lut(thr)
+    edges = ((np.arange(SRGB_BUCKETS + 1, dtype=np.uint32) << 16) + SRGB_LO_BITS).view(np.float32)
+    x = np.concatenate([thr, np.nextafter(thr, np.float32(0)), np.nextafter(thr, np.float32(2)),
+                        edges, np.nextafter(edges, np.float32(0)), np.float32([0, 1e-30, 1, 7]),
+                        np.geomspace(1e-6, 1.5, 400001).astype(np.float32)]).astype(np.float32)
+    want = np.searchsorted(thr, x, side="right")
+    assert np.array_equal(srgb8(x, lut, padded), want)
+    # a table that put two thresholds in one bucket is refused rather than silently wrong
+    with pytest.raises(AssertionError, match="two thresholds"):
+        srgb_lut(np.sort(np.append(thr[:-1], np.nextafter(thr[100], np.float32(1)))))
+
+
+@pytest.mark.parametrize("step", [2, 4])
+def test_background_grid_is_close_to_the_exact_background(rt, rng, step):
+    """background_step >= 2 (exact SH sum on every step-th pixel, bilinear between) against the
+    exact sum at every pixel: the surface is unchanged, the band-limited environment's error is
+    below one 8-bit step. 0.25 degree a pixel, as at 160 pixels over 40 degrees."""
+    from pyclrender.scene.camera import Camera
+    size = (24, 16) if rt.oclgrind else (96, 64)
+    data, cam, exact = make("diffuse", "prt", rt, rng, size=size)
+    fov = 0.25 * size[1]   # pulled back so the sphere still covers part of the view
+    eye = np.add(cam.target, np.subtract(cam.eye, cam.target) * (cam.fov / fov))
+    narrow = Camera(eye=tuple(eye), target=cam.target, up=cam.up, fov=fov, width=size[0],
+                    height=size[1])
+    exact.set_camera(narrow)
+    grid = RelightSession(rt, data, narrow, background_step=step)
+    light = lighting(rng)[:NC]
+    a = exact.frame(light, rotation_deg=40.0, exposure=0.5, linear=True)
+    b = grid.frame(light, rotation_deg=40.0, exposure=0.5, linear=True)
+    hit = a.linear[..., 3] > 0
+    assert 0.05 < hit.mean() < 0.95
+    assert np.array_equal(a.linear[hit], b.linear[hit]) and np.array_equal(a.rgba[hit], b.rgba[hit])
+    err = np.abs(a.linear[~hit] - b.linear[~hit]).max()
+
+    def encode(x):   # sRGB encoding in float64, before rounding to 8 bits
+        x = np.clip(np.asarray(x, np.float64) * 2 ** 0.5, 0, 1)
+        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    enc_err = np.abs(encode(a.linear[~hit][:, :3]) - encode(b.linear[~hit][:, :3])).max()
+    assert 0 < err and enc_err < 0.5 / 255     # below half an 8-bit step after encoding
+    assert np.abs(a.rgba.astype(int) - b.rgba).max() <= 1
+    print(f"step {step}: max background error {err:.3g} of {np.abs(a.linear).max():.3g}, "
+          f"encoded {enc_err * 255:.3g} of an 8-bit step")
+    with pytest.raises(ValueError, match="background_step"):
+        RelightSession(rt, data, narrow, background_step=0)

@@ -27,7 +27,7 @@ from ..accel.device_bvh import DeviceBVH
 from ..core.launch import global_size, local_size_for
 from ..device import Runtime
 from ..prt.compressed import CompressedData, load_compressed
-from ..prt.lighting import rotate_lighting, rotation_about_y
+from ..prt.lighting import rotation_about_y, sh_rotation_matrix
 from ..prt.relight import brdf_quadrature, camera_rays
 from ..prt.spec import parse_material
 from ..prt.storage import PRTData, load_transfer
@@ -42,6 +42,34 @@ def srgb_thresholds() -> np.ndarray:
     e = (np.arange(1, 256) - 0.5) / 255.0
     return np.where(e <= 12.92 * 0.0031308, e / 12.92, ((e + 0.055) / 1.055) ** 2.4).astype(
         np.float32)
+
+
+SRGB_LO_BITS = 0x39000000        # 2**-13 as float32 bits: RELIGHT_SRGB_LO in relight.cl
+SRGB_BUCKETS = (0x3F800000 - SRGB_LO_BITS) >> 16   # [2**-13, 1): 13 octaves x 128
+
+
+def srgb_lut(thr: Optional[np.ndarray] = None) -> tuple:
+    """(uint8 (1664,) bucket table, float32 (256,) thresholds padded with +inf) of relight_srgb8:
+    the 8-bit value of x in [2**-13, 1) is lut[b] + (x >= thr[lut[b]]), b = (bits(x) - bits(2**-13))
+    >> 16, exact because no bucket holds two thresholds (checked here)."""
+    thr = srgb_thresholds() if thr is None else thr
+    lo = ((np.arange(SRGB_BUCKETS, dtype=np.uint32) << 16) + SRGB_LO_BITS).view(np.float32)
+    hi = ((np.arange(1, SRGB_BUCKETS + 1, dtype=np.uint32) << 16) + SRGB_LO_BITS).view(np.float32)
+    lut = np.searchsorted(thr, lo, side="right")
+    inside = np.searchsorted(thr, hi, side="left") - lut    # thresholds in (lo, hi)
+    if not (thr[0] > lo[0] and thr[-1] < 1.0 and inside.max() <= 1):
+        raise AssertionError("sRGB bucket table: a bucket holds two thresholds")
+    return lut.astype(np.uint8), np.append(thr, np.float32(np.inf)).astype(np.float32)
+
+
+def srgb8(x: np.ndarray, lut: np.ndarray, thr_padded: np.ndarray) -> np.ndarray:
+    """numpy reference of relight_srgb8 (after the NaN/negative clamp): uint8 of float32 x."""
+    x = np.asarray(x, np.float32)
+    inb = (x >= np.float32(2.0 ** -13)) & (x < 1.0)
+    b = np.where(inb, (x.view(np.uint32).astype(np.int64) - SRGB_LO_BITS) >> 16, 0)
+    k = lut[b].astype(np.int64)
+    k = k + (x >= thr_padded[k])
+    return np.where(inb, k, np.where(x >= 1.0, 255, 0)).astype(np.uint8)
 
 
 @dataclass
@@ -72,6 +100,10 @@ class RelightSession:
     camera : Camera
     background : bool, default=True
         Show the (band-limited) environment where rays escape; black otherwise.
+    background_step : int, default=1
+        1: the environment's exact SH sum at every escaping pixel. g >= 2: the exact sum on a
+        grid of every g-th pixel, bilinear in between (1/g**2 of the work; an approximation
+        well below an 8-bit step for g = 4, see the tests); the surface is exact either way.
     fold : bool, default=True
         Glossy transfer matrices: fold b(wo) into them once per camera (t = M^T b, then a frame
         is t . l, as cheap as diffuse) instead of b . (M l) every frame (the same numbers up to
@@ -79,8 +111,12 @@ class RelightSession:
     """
 
     def __init__(self, rt: Runtime, data: Union[PRTData, CompressedData], camera,
-                 background: bool = True, fold: bool = True):
+                 background: bool = True, fold: bool = True, background_step: int = 1):
         self.rt, self.data, self.background = rt, data, bool(background)
+        self.kernel_ms: Optional[dict] = None   # a dict: per-kernel wall ms (serialises launches)
+        if not isinstance(background_step, (int, np.integer)) or not 1 <= background_step <= 64:
+            raise ValueError(f"background_step must be an integer 1..64, got {background_step!r}")
+        self.background_step = int(background_step)
         self.compressed = isinstance(data, CompressedData)
         self.form = "cpca" if self.compressed else "prt"
         if self.compressed:
@@ -120,7 +156,8 @@ class RelightSession:
             self.n_clusters = self.n_components = 0
             self.d_transfer = upload(data.transfer)
         self.d_light = cl.Buffer(ctx, cl.mem_flags.READ_ONLY, 4 * 3 * nc)
-        self.d_srgb = upload(srgb_thresholds())
+        lut, thr = srgb_lut()
+        self.d_srgb_lut, self.d_srgb = upload(lut, np.uint8), upload(thr)
         self.d_tmin = upload(np.zeros(1))                 # one ray interval for every ray
         self.d_tmax = upload(np.full(1, np.inf))
         self.d_vrad = zeros(4 * 3 * max(1, self.n_vertices))
@@ -149,6 +186,13 @@ class RelightSession:
         return cl.Buffer(self.rt.ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
                          hostbuf=np.zeros(max(1, int(nbytes)), np.uint8))
 
+    def _upload_ro(self, a: np.ndarray, dtype):
+        a = np.ascontiguousarray(a, dtype).reshape(-1)
+        if a.size == 0:
+            a = np.zeros(1, dtype)
+        return cl.Buffer(self.rt.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=a)
+
     def _kernel(self, name: str):
         return self.rt.kernel("relight.cl", name, self.defines)
 
@@ -157,7 +201,16 @@ class RelightSession:
             return
         limit = knl.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, self.rt.device)
         ls = local_size_for(self.rt, knl, min(LOCAL_SIZE, int(limit)))
+        if self.kernel_ms is None:
+            knl(self.rt.queue, (global_size(n, ls),), ls, np.uint32(n), *args)
+            return
+        # profiling (kernel_ms a dict): each launch waited for, wall ms per kernel name
+        self.rt.queue.finish()
+        t0 = time.perf_counter()
         knl(self.rt.queue, (global_size(n, ls),), ls, np.uint32(n), *args)
+        self.rt.queue.finish()
+        name = knl.function_name
+        self.kernel_ms[name] = self.kernel_ms.get(name, 0.0) + 1e3 * (time.perf_counter() - t0)
 
     # -- camera ----------------------------------------------------------------------------
     def set_camera(self, camera) -> float:
@@ -172,8 +225,6 @@ class RelightSession:
             self.d_orig, self.d_dirs = zeros(12 * n), zeros(12 * n)
             self.d_hit_t, self.d_hit_tri, self.d_hit_uv = zeros(4 * n), zeros(4 * n), zeros(8 * n)
             self.d_linear, self.d_rgba = zeros(16 * n), zeros(4 * n)
-            # the background's SH basis per pixel (only escaping pixels are written and read)
-            self.d_ybg = zeros(4 * self.n_coeffs * n if self.background else 4)
             self._pixels = n
         cl.enqueue_copy(q, self.d_orig, orig)
         cl.enqueue_copy(q, self.d_dirs, dirs)
@@ -189,9 +240,32 @@ class RelightSession:
                          self.d_tmax, np.uint32(0), self.d_hit_t, self.d_hit_tri, self.d_hit_uv)
             self._launch(self._kernel("relight_mark_visible"), n, self.d_hit_tri, self.d_faces,
                          self.d_mask)
+        # the pixel lists of the two image kernels (once per camera; n int32 read back)
+        hit = np.empty(n, np.int32)
+        cl.enqueue_copy(q, hit, self.d_hit_tri)
+        surf = np.flatnonzero(hit >= 0).astype(np.int32)
+        bg = np.flatnonzero(hit < 0).astype(np.int32)
+        self.n_surf, self.n_bg = len(surf), len(bg)
+        self.d_surf_pix = self._upload_ro(surf, np.int32)
+        self.d_bg_pix = self._upload_ro(bg, np.int32)
+        # the background's SH basis, plane by plane: of the escaping pixels (exact), or of the
+        # grid nodes (background_step >= 2)
+        g = self.background_step
+        if g > 1:
+            w, h = camera.width, camera.height
+            xs = np.minimum(np.arange(-(-(w - 1) // g) + 1) * g, w - 1)
+            ys = np.minimum(np.arange(-(-(h - 1) // g) + 1) * g, h - 1)
+            self.grid = (len(xs), len(ys))
+            basis_pix = (ys[:, None] * w + xs[None, :]).reshape(-1).astype(np.int32)
+            self.d_basis_pix = self._upload_ro(basis_pix, np.int32)
+            self.d_bgrad = self._zeros(12 * len(basis_pix))
+        else:
+            basis_pix, self.d_basis_pix = bg, self.d_bg_pix
+        self.n_basis = len(basis_pix)
+        self.d_ybg = self._zeros(4 * self.n_coeffs * self.n_basis if self.background else 4)
         if self.background:
-            self._launch(self._kernel("relight_background_basis"), n, self.d_hit_tri,
-                         self.d_dirs, self.d_ybg)
+            self._launch(self._kernel("relight_background_basis"), self.n_basis,
+                         self.d_basis_pix, self.d_dirs, self.d_ybg)
         if self.kind == "glossy":
             eye = np.asarray(camera.eye, np.float32)
             mat = parse_material(self.material)
@@ -217,8 +291,30 @@ class RelightSession:
                              f"got {light.shape}")
         light = light[:self.n_coeffs]
         if rotation_deg:
-            light = rotate_lighting(light, rotation_about_y(rotation_deg))
+            light = self.rotation_about_y(rotation_deg) @ light
         return np.ascontiguousarray(light, np.float32)
+
+    def rotation_about_y(self, degrees: float) -> np.ndarray:
+        """(L**2, L**2) SH rotation of the lighting about +y (float64), the same matrix as
+        ``sh_rotation_matrix(rotation_about_y(degrees), L)`` from its Fourier series in the angle:
+        band l's entries are trigonometric polynomials of degree l, so 2 L - 1 rotations sampled
+        once per session give them exactly (to rounding), and a frame costs a few 25x25 sums
+        instead of a quadrature (1.4 ms a frame on the host before)."""
+        if getattr(self, "_rot_series", None) is None:
+            lmax = self.order - 1
+            n = 2 * lmax + 1
+            a = 2.0 * np.pi * np.arange(n) / n
+            d = np.stack([sh_rotation_matrix(rotation_about_y(math.degrees(t)), self.order)
+                          for t in a])
+            k = np.arange(lmax + 1)[:, None]
+            cos_w, sin_w = np.cos(k * a) * 2.0 / n, np.sin(k * a) * 2.0 / n
+            cos_w[0] /= 2.0
+            self._rot_series = (np.einsum("kj,jab->kab", cos_w, d),
+                                np.einsum("kj,jab->kab", sin_w, d))
+        c, s = self._rot_series
+        t = math.radians(float(degrees))
+        k = np.arange(len(c))
+        return np.einsum("k,kab->ab", np.cos(k * t), c) + np.einsum("k,kab->ab", np.sin(k * t), s)
 
     def frame(self, lighting: np.ndarray, rotation_deg: float = 0.0, exposure: float = 0.0,
               rgba: bool = True, linear: bool = False) -> Frame:
@@ -255,10 +351,24 @@ class RelightSession:
         else:
             self._launch(self._kernel("relight_diffuse"), nv, self.d_transfer, self.d_light,
                          self.d_vrad)
-        self._launch(self._kernel("relight_image"), self._pixels, self.d_hit_tri, self.d_hit_uv,
-                     self.d_faces, self.d_vrad, self.d_light,
-                     np.int32(self.background), self.d_ybg, np.float32(2.0 ** float(exposure)),
-                     self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
+        scale = np.float32(2.0 ** float(exposure))
+        self._launch(self._kernel("relight_image_surface"), self.n_surf, self.d_surf_pix,
+                     self.d_hit_tri, self.d_hit_uv, self.d_faces, self.d_vrad, scale,
+                     self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear, self.d_rgba)
+        if self.background_step > 1 and self.background:
+            self._launch(self._kernel("relight_background_nodes"), self.n_basis, self.d_light,
+                         self.d_ybg, self.d_bgrad)
+            self._launch(self._kernel("relight_image_background_grid"), self.n_bg,
+                         self.d_bg_pix, np.uint32(self.camera.width),
+                         np.uint32(self.camera.height), np.uint32(self.background_step),
+                         np.uint32(self.grid[0]), np.uint32(self.grid[1]), self.d_bgrad, scale,
+                         self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear,
+                         self.d_rgba)
+        else:
+            self._launch(self._kernel("relight_image_background"), self.n_bg, self.d_bg_pix,
+                         self.d_light, np.int32(self.background), self.d_ybg, scale,
+                         self.d_srgb_lut, self.d_srgb, np.int32(linear), self.d_linear,
+                         self.d_rgba)
         q.finish()
         t2 = time.perf_counter()
         h, w = self.camera.height, self.camera.width
@@ -316,10 +426,11 @@ def load_data(path) -> Union[PRTData, CompressedData]:
 
 
 def open_session(rt: Runtime, path, camera=None, width: int = 640, height: int = 360,
-                 fov: float = 40.0, background: bool = True, fold: bool = True) -> RelightSession:
+                 fov: float = 40.0, background: bool = True, fold: bool = True,
+                 background_step: int = 1) -> RelightSession:
     """A session on the folder ``path``; without a camera, the mesh framed from +z."""
     from .orbit import framing_camera
     data = load_data(path)
     if camera is None:
         camera = framing_camera(data.mesh.vertices, fov, width, height)
-    return RelightSession(rt, data, camera, background, fold)
+    return RelightSession(rt, data, camera, background, fold, background_step)
