@@ -229,3 +229,26 @@ def classify_sortcluster_device(X: np.ndarray, x_sq: np.ndarray, means: np.ndarr
     stats.skipped = max(n * k - stats.computed, 0)
     stats.seconds.update(pairs=t1 - t0, kernel=t2 - t1, settle=time.perf_counter() - t2)
     return labels, stats
+
+
+from ..selfcheck import check  # noqa: E402  (the selfcheck registry; imported last, as bounds.py does)
+
+
+@check("lpca: SortCluster classification kernel vs host brute force")
+def _selfcheck(rt: Runtime) -> tuple:
+    """Labels of the device SortCluster and brute-force kernels against float64 host brute force
+    on overlapping subspaces (D not a multiple of 8); error: the fraction of labels that differ."""
+    from .classify import classify_brute, classify_sortcluster
+    from .pca import fit_subspaces
+    from .synthetic import make_subspace_data
+
+    n, D, k, m = (120, 13, 5, 3) if rt.oclgrind else (2000, 61, 16, 4)
+    X, truth = make_subspace_data(n, D, k, m, noise=0.25, spread=1.0, random_state=3)
+    X = X + 20.0                                       # PRT-like: a large common mean
+    labels = np.roll(truth["labels"], 7)               # a poor previous labelling to start from
+    means, comps, _ = fit_subspaces(X, truth["labels"], k, m)
+    x_sq = np.einsum("ij,ij->i", X, X)
+    want, _ = classify_brute(X, x_sq, means, comps)
+    got, _ = classify_sortcluster(X, x_sq, means, comps, labels, rt)
+    got_b, _ = classify_brute_device(X, x_sq, means, comps, None, rt)
+    return float(np.mean(got != want) + np.mean(got_b != want)), 0.0

@@ -18,6 +18,7 @@ from .device import Runtime
 _MODULES = ("pyclrender.core.rng", "pyclrender.core.sampling", "pyclrender.core.brdf",
             "pyclrender.core.sh", "pyclrender.accel.device_bvh",
             "pyclrender.integrators.checks", "pyclrender.compression.bounds",
+            "pyclrender.compression.classify_device", "pyclrender.cache.sdrc_cells",
             "pyclrender.prt.transfer")
 
 _CHECKS: dict = {}

@@ -43,6 +43,7 @@ KNOWN = {
                            "register checks (those modules import only its `check` decorator)",
     ("selfcheck", "accel"): "as above", ("selfcheck", "integrators"): "as above",
     ("selfcheck", "compression"): "as above", ("selfcheck", "prt"): "as above",
+    ("selfcheck", "cache"): "as above",
 }
 MODULE_STRING = re.compile(r"^pyclrender\.([A-Za-z_]\w*)(\.[A-Za-z_]\w*)*(:\w+)?$")
 SOURCES = {"pyclrender": "pyclrender", "compression": "compression", "scenes": "scenes",

@@ -250,3 +250,38 @@ def lookup_device(table: CellTable, rec_res: np.ndarray, q_rec, q_dir,
     for a, b in zip((cell, slot, mean, count), outs):
         cl.enqueue_copy(rt.queue, a, b)
     return cell, slot, mean, count
+
+
+from ..selfcheck import check  # noqa: E402  (the selfcheck registry)
+
+
+@check("sdrc: directional cell lookup vs brute-force search")
+def _selfcheck(rt) -> tuple:
+    """Cells filled in two batches (the table grows), then looked up: each query's slot must be
+    the one table entry holding (record, cell) found by scanning every entry, and its mean the
+    host's; error: the fraction of wrong slots plus the largest relative error of a mean."""
+    rng = np.random.default_rng(5)
+    n_rec, n, n_q = (4, 30, 40) if rt.oclgrind else (40, 2000, 5000)
+    res = rng.integers(1, 60, n_rec).astype(np.int32)
+    table = CellTable(rt, 16)
+    recs, dirs = [], []
+    for _ in range(2):
+        r = rng.integers(0, n_rec - 1, n)
+        d = rng.normal(size=(n, 3))
+        d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        table.add(r, octahedral_cell(d, res[r]), rng.uniform(0, 2, (n, 3)).astype(np.float32))
+        recs.append(r), dirs.append(d)
+    q_rec = rng.integers(0, n_rec, n_q).astype(np.int32)
+    q_dir = rng.normal(size=(n_q, 3))
+    q_dir = (q_dir / np.linalg.norm(q_dir, axis=1, keepdims=True)).astype(np.float32)
+    q_rec[:10], q_dir[:10] = np.concatenate(recs)[:10], np.concatenate(dirs)[:10]
+    cell, slot, mean, _ = lookup_device(table, res, q_rec, q_dir)
+    live = np.flatnonzero(table.key_hi)
+    match = (table.key_hi[live][None] == (q_rec[:, None] + 1).astype(np.uint32)) & (
+        table.key_lo[live][None] == cell[:, None])
+    want = np.where(match.any(axis=1), live[np.argmax(match, axis=1)], -1)
+    found = want >= 0
+    host_mean = table.sum[want[found]] / table.count[want[found]][:, None]
+    err = float(np.max(np.abs(mean[found] - host_mean) / np.maximum(host_mean, 1e-6),
+                       initial=0.0))
+    return float(np.mean(slot != want)) + err, 1e-5
