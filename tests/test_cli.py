@@ -80,6 +80,7 @@ def test_bench_render_writes_csv(tmp_path, capsys):
     assert lines[0].startswith("scene,width,height") and len(lines) == 4
 
 
+@pytest.mark.slow
 def test_bench_lpca_writes_both_tables(tmp_path, capsys):
     assert main(["bench", "lpca", "--vectors", "300", "--dim", "12", "--clusters", "4",
                  "--components", "2", "--seeds", "2", "--device", "pocl",

@@ -89,6 +89,7 @@ def test_oclgrind_reports_an_invalid_write():
         rt.close()
 
 
+@pytest.mark.slow
 def test_no_platform_gives_one_clear_message_and_exit_2(tmp_path):
     env = dict(os.environ, OCL_ICD_VENDORS=str(tmp_path / "no-vendors"))
     env.pop("OCL_ICD_FILENAMES", None)

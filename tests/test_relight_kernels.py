@@ -126,6 +126,7 @@ def test_each_kernel_matches_its_reference(rt, rng, kind, form):
     assert np.array_equal(f.rgba.reshape(-1, 4)[:, :3], srgb8(x, *srgb_lut()))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind, form", CASES)
 def test_session_images_equal_host_relighting(rt, rng, kind, form):
     """The whole pipeline against today's host path (float64 numpy exit radiance, DeviceBVH

@@ -148,6 +148,7 @@ def test_automatic_mode_hands_phong_1000_to_mc(rt):
     np.testing.assert_array_equal(res.image.reshape(-1, 3)[on], mc.image.reshape(-1, 3)[on])
 
 
+@pytest.mark.slow
 def test_forced_onto_phong_1000_blurs_without_nan_or_negative(rt):
     """Forced onto the near-mirror, SHRC at order 8 smears the stripe's reflection: its error
     stays at a floor (bias) while MC's falls, and the reflection loses contrast."""

@@ -212,6 +212,7 @@ def test_dropped_connection_and_bad_messages_are_survived(chromium, served):
     page.close()
 
 
+@pytest.mark.slow
 def test_two_tabs_at_once(chromium, served):
     a, b = open_page(chromium, served["url"]), open_page(chromium, served["url"])
     ia = set_control(a, "rotation", 90)
