@@ -36,11 +36,13 @@ __kernel void gbuffer(SCENE_PARAMS, __global const float *cam, const int width, 
 
 /* Ray i leaves origin[i] (a surface point with geometric normal normal[i]) along dir[i]; returns
  * the incoming indirect radiance L[i] and the hit distance t[i] (INFINITY on a miss). Stream
- * (seed, ids[i], PURPOSE_RECORD), sample samples[i]. */
+ * (seed, ids[i], PURPOSE_RECORD), sample samples[i]; n_split continuations with n_light light
+ * samples each at the hit (pt_trace_split). */
 __kernel void radiance_batch(SCENE_PARAMS, const int n, __global const float *origin,
                              __global const float *normal, __global const float *dir,
                              __global const uint *ids, __global const uint *samples,
                              const uint seed_lo, const uint seed_hi, const int max_depth,
+                             const int n_split, const int n_light,
                              __global float *L, __global float *t, __global uint *rays)
 {
     const int i = get_global_id(0);
@@ -51,7 +53,7 @@ __kernel void radiance_batch(SCENE_PARAMS, const int n, __global const float *or
     const float3 o = p + (dot(d, ngv) >= 0.0f ? scale : -scale) * ngv;
     rng_t r = rng_make(seed_lo, seed_hi, ids[i], PURPOSE_RECORD, samples[i]);
     uint n_rays = 0;
-    const pt_sample_t ps = pt_trace(&S, o, d, &r, max_depth, &n_rays);
+    const pt_sample_t ps = pt_trace_split(&S, o, d, &r, max_depth, n_split, n_light, &n_rays);
     vstore3(ps.direct + ps.indirect, i, L);
     t[i] = ps.depth > 0.0f ? ps.depth : INFINITY;
     rays[i] = n_rays;
@@ -60,13 +62,14 @@ __kernel void radiance_batch(SCENE_PARAMS, const int n, __global const float *or
 /* The MC estimate of the glossy-lobe indirect term at each G-buffer point: N directions from the
  * lobe's sampling routine, L_o = 1/N sum f_glossy cos L_i / pdf_lobe (samples below the surface
  * count as zero). Pixels without a glossy lobe (or a miss) get 0. Sample j of pixel i uses stream
- * (seed, i, PURPOSE_MC), sample index sample0 + j, so more samples extend the same sequence. */
+ * (seed, i, PURPOSE_MC), sample index sample0 + j, so more samples extend the same sequence.
+ * n_split, n_light: the secondary estimator at each ray's hit (pt_trace_split; 1, 1: pt_trace). */
 __kernel void glossy_mc(SCENE_PARAMS, const int n, __global const float *pos,
                         __global const float *ns, __global const float *ng,
                         __global const float *wo_world, __global const int *material,
                         const int n_dirs, const uint sample0, const uint seed_lo,
-                        const uint seed_hi, const int max_depth, __global float *out,
-                        __global uint *rays)
+                        const uint seed_hi, const int max_depth, const int n_split,
+                        const int n_light, __global float *out, __global uint *rays)
 {
     const int i = get_global_id(0);
     if (i >= n) return;
@@ -88,7 +91,8 @@ __kernel void glossy_mc(SCENE_PARAMS, const int n, __global const float *pos,
             if (!(pdf > 0.0f) || wi.z <= 0.0f) continue;
             const float3 d = frame_to_world(f, wi);
             if (dot(d, gn) <= 0.0f) continue;
-            const pt_sample_t ps = pt_trace(&S, p + scale * gn, d, &r, max_depth, &n_rays);
+            const pt_sample_t ps = pt_trace_split(&S, p + scale * gn, d, &r, max_depth, n_split,
+                                                  n_light, &n_rays);
             acc += bsdf_glossy(&m, wi, wo) * (ps.direct + ps.indirect) * (wi.z / pdf);
         }
     }

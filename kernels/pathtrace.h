@@ -33,9 +33,12 @@ inline float pt_power_heuristic(float a, float b)
 inline float pt_max3(float3 v) { return fmax(v.x, fmax(v.y, v.z)); }
 
 /* Light from the scene along the ray (o, d), traced through at most max_depth bounces; adds the
- * rays it traces (closest-hit and shadow) to *n_rays. */
-inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int max_depth,
-                            uint *n_rays)
+ * rays it traces (closest-hit and shadow) to *n_rays. n_light0 light samples at the first hit
+ * (MIS with the BSDF sample weighted by the sample counts); when have_first, *first (and
+ * first_hit) is the first intersection, already traced (pt_trace_split shares it). */
+inline pt_sample_t pt_trace_ex(const scene_t *S, float3 o, float3 d, rng_t *r, int max_depth,
+                               uint *n_rays, const int n_light0, const int have_first,
+                               const surface_t *first, const int first_hit)
 {
     pt_sample_t out;
     out.beauty = out.direct = out.indirect = out.glossy = out.normal = (float3)(0.0f);
@@ -43,22 +46,30 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
     float3 beta = (float3)(1.0f);        /* path throughput */
     float3 beta_glossy = (float3)(0.0f); /* the same through the first hit's glossy lobe */
     float prev_pdf = 0.0f;               /* BSDF pdf of the last bounce (for MIS) */
+    float prev_nl = 1.0f;                /* light samples taken at the last vertex (for MIS) */
     for (int depth = 0;; ++depth) {
         surface_t s;
-        *n_rays += 1u;
-        const int hit = scene_intersect(S, o, d, 0.0f, INFINITY, &s);
+        int hit;
+        if (depth == 0 && have_first) {
+            s = *first;
+            hit = first_hit;
+        } else {
+            *n_rays += 1u;
+            hit = scene_intersect(S, o, d, 0.0f, INFINITY, &s);
+        }
         /* Emission found by this ray: from the camera (depth 0), or MIS-weighted after a bounce. */
         float3 Le = (float3)(0.0f);
         float w = 1.0f;
         if (!hit) {
             Le = env_radiance(S, d);
             if (depth > 0 && S->env_light >= 0)
-                w = pt_power_heuristic(prev_pdf, S->lights[S->env_light].pmf * env_pdf(S, d));
+                w = pt_power_heuristic(prev_pdf,
+                                       prev_nl * S->lights[S->env_light].pmf * env_pdf(S, d));
         } else if (s.light >= 0 && s.front) {
             __global const light_t *l = S->lights + s.light;
             Le = light_rgb(l);
             if (depth > 0)
-                w = pt_power_heuristic(prev_pdf, area_light_pdf(l, s.t, dot(s.ng, -d)));
+                w = pt_power_heuristic(prev_pdf, prev_nl * area_light_pdf(l, s.t, dot(s.ng, -d)));
         }
         if (depth == 0) {
             out.beauty += Le;
@@ -75,24 +86,25 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
         const float3 wo = frame_to_local(f, -d);
         if (wo.z <= 0.0f) break;           /* shading normal turned away from the viewer */
 
-        /* Next-event estimation. */
-        const float3 ul = (float3)(rng_next(r), rng_next(r), rng_next(r));
-        const light_sample_t ls = light_sample(S, s.p, ul);
-        if (ls.pdf > 0.0f && dot(ls.wi, s.ng) > 0.0f) {
+        /* Next-event estimation: nl light samples, each weighted 1 / nl. */
+        const int nl = depth == 0 ? max(1, n_light0) : 1;
+        for (int li = 0; li < nl; ++li) {
+            const float3 ul = (float3)(rng_next(r), rng_next(r), rng_next(r));
+            const light_sample_t ls = light_sample(S, s.p, ul);
+            if (!(ls.pdf > 0.0f && dot(ls.wi, s.ng) > 0.0f)) continue;
             const float3 wi = frame_to_local(f, ls.wi);
             const float3 fr = bsdf_diffuse(&m, wi, wo) + bsdf_glossy(&m, wi, wo);
-            if (pt_max3(fr) > 0.0f) {
-                const float3 so = scene_offset(S, &s, ls.wi);
-                const float tmax = isinf(ls.dist) ? INFINITY : ls.dist * (1.0f - 1e-4f) - S->eps;
-                *n_rays += 1u;
-                if (!scene_occluded(S, so, ls.wi, tmax)) {
-                    const float wl = ls.delta ? 1.0f
-                                   : pt_power_heuristic(ls.pdf, bsdf_pdf(&m, wi, wo));
-                    const float3 c = beta * fr * ls.L * (wi.z * wl / ls.pdf);
-                    if (depth == 0) out.direct += c; else out.indirect += c;
-                    if (depth >= 1)
-                        out.glossy += beta_glossy * fr * ls.L * (wi.z * wl / ls.pdf);
-                }
+            if (!(pt_max3(fr) > 0.0f)) continue;
+            const float3 so = scene_offset(S, &s, ls.wi);
+            const float tmax = isinf(ls.dist) ? INFINITY : ls.dist * (1.0f - 1e-4f) - S->eps;
+            *n_rays += 1u;
+            if (!scene_occluded(S, so, ls.wi, tmax)) {
+                const float wl = ls.delta ? 1.0f
+                               : pt_power_heuristic((float)nl * ls.pdf, bsdf_pdf(&m, wi, wo));
+                const float k = wi.z * wl / (ls.pdf * (float)nl);
+                const float3 c = beta * fr * ls.L * k;
+                if (depth == 0) out.direct += c; else out.indirect += c;
+                if (depth >= 1) out.glossy += beta_glossy * fr * ls.L * k;
             }
         }
 
@@ -109,6 +121,7 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
         else beta_glossy *= (fd + fg) * k;
         beta *= (fd + fg) * k;
         prev_pdf = pdf;
+        prev_nl = (float)nl;
         o = scene_offset(S, &s, wi_world);
         d = wi_world;
 
@@ -120,6 +133,39 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
         }
     }
     out.beauty += out.direct + out.indirect;
+    return out;
+}
+
+inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int max_depth,
+                            uint *n_rays)
+{
+    surface_t none;
+    return pt_trace_ex(S, o, d, r, max_depth, n_rays, 1, 0, &none, 0);
+}
+
+/* The secondary estimator of the caching methods and MC: the light reflected at the hit of
+ * (o, d) (pt_trace's direct + indirect) from n_split continuations that share the first ray,
+ * each with n_light light samples at that hit; returns their mean (beauty, glossy and normal
+ * are not filled), depth = the hit distance (0 on a miss). n_split = n_light = 1 is pt_trace. */
+inline pt_sample_t pt_trace_split(const scene_t *S, float3 o, float3 d, rng_t *r, int max_depth,
+                                  int n_split, int n_light, uint *n_rays)
+{
+    if (n_split <= 1 && n_light <= 1) return pt_trace(S, o, d, r, max_depth, n_rays);
+    surface_t s;
+    *n_rays += 1u;
+    const int hit = scene_intersect(S, o, d, 0.0f, INFINITY, &s);
+    pt_sample_t out;
+    out.beauty = out.direct = out.indirect = out.glossy = out.normal = (float3)(0.0f);
+    out.depth = hit ? s.t : 0.0f;
+    if (!hit) return out;
+    const int c = max(1, n_split);
+    for (int i = 0; i < c; ++i) {
+        const pt_sample_t p = pt_trace_ex(S, o, d, r, max_depth, n_rays, n_light, 1, &s, 1);
+        out.direct += p.direct;
+        out.indirect += p.indirect;
+    }
+    out.direct /= (float)c;
+    out.indirect /= (float)c;
     return out;
 }
 

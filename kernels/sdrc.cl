@@ -144,6 +144,7 @@ __kernel void sdrc_cells_add(const int n, __global const int *slot, __global con
 __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_PIXEL_PARAMS,
                          __global const float *cell_sum, __global const int *cell_count,
                          const uint seed_lo, const uint seed_hi, const int max_depth,
+                         const int n_split, const int n_light,
                          __global float *out, __global uint *rays, __global int *stats)
 {
     const int w = get_global_id(0);
@@ -183,7 +184,8 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
                 L = num / den;
             } else {
                 rng_t r = rng_make(seed_lo, seed_hi, (uint)px, PURPOSE_SDRC_FALLBACK, (uint)j);
-                const pt_sample_t ps = pt_trace(&S, p + scale * gn, d, &r, max_depth, &n_rays);
+                const pt_sample_t ps = pt_trace_split(&S, p + scale * gn, d, &r, max_depth,
+                                                      n_split, n_light, &n_rays);
                 L = ps.direct + ps.indirect;
                 ++fallbacks;
             }

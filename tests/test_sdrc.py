@@ -382,7 +382,8 @@ def test_bad_effort_is_a_clear_error(effort):
                                     {"probe_widening": 0}, {"samples_per_cell": 0},
                                     {"cells_per_effort": -1}, {"oversampling": 0},
                                     {"handover_pixels_per_record": -1},
-                                    {"mc_rays_per_effort": 0}])
+                                    {"mc_rays_per_effort": 0}, {"splits": 0},
+                                    {"light_samples": 1.5}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):
         SDRC(**option)._check()

@@ -34,7 +34,8 @@ def check_positive(name: str, value, integer: bool = False, allow_none: bool = F
     return int(value) if integer else float(value)
 
 
-def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_depth: int) -> tuple:
+def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_depth: int,
+                 splits: int = 1, light_samples: int = 1) -> tuple:
     """radiance_batch with the ray count padded to a multiple of 4096 by rays that start outside
     the scene and leave it (one ray each, not counted): PoCL compiles a kernel variant per
     launch shape, and so one shape keeps compilation out of the timings. Returns float64 (L, t)
@@ -52,7 +53,8 @@ def trace_padded(dscene, origins, normals, dirs, ids, samples, seed: int, max_de
     pads = (np.tile(hi + (hi - lo) + 1.0, (k, 1)), away, away, np.zeros(k), np.zeros(k))
     arrays = [np.concatenate([np.asarray(a, np.float64), p])
               for a, p in zip((origins, normals, dirs, ids, samples), pads)]
-    L, t, rays = radiance_batch(dscene, *arrays, seed=seed, max_depth=max_depth)
+    L, t, rays = radiance_batch(dscene, *arrays, seed=seed, max_depth=max_depth, splits=splits,
+                                light_samples=light_samples)
     return L[:n].astype(np.float64), t[:n].astype(np.float64), rays - k
 
 

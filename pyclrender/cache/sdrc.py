@@ -42,7 +42,7 @@ import pyopencl as cl
 
 from ..core.launch import global_size
 from ..core.rng import split_seed
-from ..integrators.glossy import GlossyResult, glossy_mc
+from ..integrators.glossy import GlossyResult, check_secondary, glossy_mc
 from ..integrators.glossy_methods import check_effort
 from ..integrators.pathtracer import DEFAULT_MAX_DEPTH
 from .records import (WeightRule, check_positive, contributions, lobe_width,
@@ -89,11 +89,14 @@ class SDRC:
 
     Parameters
     ----------
-    cells_per_effort : float, default 2
+    cells_per_effort : float, default 4
         M = round(cells_per_effort * effort): directional cells a lobe spans (and seeds a
         record).
-    oversampling : int, default 8
-        N = oversampling * M lobe directions a pixel integrates.
+    oversampling : int, default 16
+        N = oversampling * M lobe directions a pixel integrates. Measured on gloss-ladder at
+        512 px (effort 3, splits 8): M = 2e, N = 8M gave relMSE 0.047 / 0.059 on Phong 10 /
+        Ward 0.3, M = 4e, N = 16M 0.014 / 0.023 at 2.2x the cache's time; once stored samples
+        are split, the floor is the pixel's directions, not the cells' noise.
     samples_per_cell : float, default 2
         K = max(1, round(samples_per_cell * sqrt(effort))): samples a cell averages before
         it stops being refilled.
@@ -120,8 +123,21 @@ class SDRC:
         radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
         gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
         gave 0.57 and 0.42 of MC's relMSE, 4.8 and 3.3 (Phong 30, Ward 0.1) 5.0 and 1.7 times.
-    mc_rays_per_effort : float, default 16
+    mc_rays_per_effort : float, default 64
         Rays per pixel of the MC that takes the handed-over materials (round(this * effort)).
+        64: a handed-over pixel then costs about what a cached one does (gloss-ladder, 512 px:
+        the cache took 350 us a cached pixel at effort 3, MC 1.75 us a ray a pixel), so each
+        material gets about the time MC would give it at equal total time.
+    splits : int, default 8
+    light_samples : int, default 1
+        The secondary estimator of the cache's traced samples (stored, fallback): the mean
+        of ``splits`` continuations sharing the ray, each with ``light_samples`` light samples
+        at its hit (:func:`pyclrender.integrators.glossy.radiance_batch`). A stored sample
+        is reused by many pixels, so its own noise is worth averaging: on gloss-ladder at
+        512 px (effort 3) splits 1, 2, 4, 8 gave relMSE 0.078, 0.053, 0.047, 0.047 on Phong 10
+        and 0.082, 0.069, 0.059, 0.059 on Ward 0.3 for 4-15 % more total time; 4 light samples
+        instead gave 0.054 and 0.106. MC itself is best with 1, 1 (splits 2 and 4 cost it 1.3
+        and 2x the relMSE at equal time: a pixel's ray is not reused).
     max_samples_per_record, max_total_samples : int, optional
         Memory caps of the cells (None: no cap); requests beyond them are not traced, and the
         directions they leave unanswered are traced from the pixel.
@@ -131,13 +147,13 @@ class SDRC:
 
     name = "sdrc"
 
-    def __init__(self, cells_per_effort: float = 2.0, oversampling: int = 8,
+    def __init__(self, cells_per_effort: float = 4.0, oversampling: int = 16,
                  samples_per_cell: float = 2.0, tolerance: float = 1.0,
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
-                 mc_rays_per_effort: float = 16.0,
+                 mc_rays_per_effort: float = 64.0, splits: int = 8, light_samples: int = 1,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
                  max_depth: int = DEFAULT_MAX_DEPTH):
@@ -156,6 +172,8 @@ class SDRC:
         self.max_records_per_pixel = max_records_per_pixel
         self.handover_pixels_per_record = handover_pixels_per_record
         self.mc_rays_per_effort = mc_rays_per_effort
+        self.splits = splits
+        self.light_samples = light_samples
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
         self.max_depth = max_depth
@@ -175,6 +193,7 @@ class SDRC:
         if not (isinstance(self.probe_rays, (int, np.integer)) and not isinstance(
                 self.probe_rays, bool) and self.probe_rays >= 0):
             raise ValueError(f"probe_rays must be an integer >= 0, got {self.probe_rays!r}")
+        check_secondary(self.splits, self.light_samples)
         for name in ("max_samples_per_record", "max_total_samples"):
             check_positive(name, getattr(self, name), integer=True, allow_none=True)
         if self.r_min_px > self.r_max_px:
@@ -247,7 +266,8 @@ class _SDRCRun:
         depth = self.o.max_depth if max_depth is None else max_depth
         t0 = time.perf_counter()
         L, t, rays = trace_padded(self.ds, origins, normals, dirs, ids, samples,
-                                  derived_seed(self.seed, 2), depth)
+                                  derived_seed(self.seed, 2), depth, splits=self.o.splits,
+                                  light_samples=self.o.light_samples)
         self.stage_s["trace"] += time.perf_counter() - t0
         self.rays += rays
         self.rays_by[kind] += rays
@@ -462,7 +482,8 @@ class _SDRCRun:
             t_hi, t_lo, mask, t_sum, t_count = self.table.device_args()  # it may have grown
             shade(rt.queue, (global_size(len(wl), (_LAUNCH_QUANTUM,)),), None, *scene_args,
                   np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
-                  np.uint32(lo), np.uint32(hi), np.int32(self.o.max_depth), d_image, d_rays,
+                  np.uint32(lo), np.uint32(hi), np.int32(self.o.max_depth),
+                  np.int32(self.o.splits), np.int32(self.o.light_samples), d_image, d_rays,
                   d_stats)
             stats = np.empty((len(wl), 3), np.int32)
             cl.enqueue_copy(rt.queue, stats, d_stats)
@@ -529,6 +550,7 @@ class _SDRCRun:
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
                 "mc_rays_per_point": getattr(self, "n_mc", 0),
+                "splits": self.o.splits, "light_samples": self.o.light_samples,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
                 "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,
                 "probe_widening": self.o.probe_widening, "waves": self.o.waves,

@@ -86,8 +86,17 @@ def max_rays_per_batch(rt: Runtime) -> int:
     return max(1, min(by_alloc, by_mem, 1 << 22))
 
 
+def check_secondary(splits: int, light_samples: int) -> tuple:
+    """(splits, light_samples) as ints >= 1, else a ValueError naming the bad one."""
+    for name, v in (("splits", splits), ("light_samples", light_samples)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= 1024:
+            raise ValueError(f"{name} must be an integer in [1, 1024], got {v!r}")
+    return int(splits), int(light_samples)
+
+
 def radiance_batch(dscene: DeviceScene, origins, normals, directions, ids, samples, seed: int = 0,
-                   max_depth: int = DEFAULT_MAX_DEPTH, batch: Optional[int] = None) -> tuple:
+                   max_depth: int = DEFAULT_MAX_DEPTH, batch: Optional[int] = None,
+                   splits: int = 1, light_samples: int = 1) -> tuple:
     """Incoming indirect radiance along rays leaving surface points.
 
     Parameters
@@ -98,6 +107,9 @@ def radiance_batch(dscene: DeviceScene, origins, normals, directions, ids, sampl
     ids, samples : array-like of shape (n,), uint32
         Random stream of each ray (a record or pixel id) and its sample index in that stream:
         the same (seed, id, sample) gives the same value in any batch.
+    splits, light_samples : int
+        The secondary estimator at each ray's hit: the mean of ``splits`` continuations that
+        share the ray, each with ``light_samples`` light samples there (1, 1: one path).
 
     Returns
     -------
@@ -110,6 +122,7 @@ def radiance_batch(dscene: DeviceScene, origins, normals, directions, ids, sampl
     ids = np.ascontiguousarray(ids, np.uint32).reshape(-1)
     samples = np.ascontiguousarray(samples, np.uint32).reshape(-1)
     n = len(o)
+    splits, light_samples = check_secondary(splits, light_samples)
     if not (len(nrm) == len(d) == len(ids) == len(samples) == n):
         raise ValueError("origins, normals, directions, ids and samples must have one row per ray")
     L = np.zeros((n, 3), np.float32)
@@ -130,7 +143,7 @@ def radiance_batch(dscene: DeviceScene, origins, normals, directions, ids, sampl
         d_t = cl.Buffer(rt.ctx, mf.WRITE_ONLY, m * 4)
         d_r = cl.Buffer(rt.ctx, mf.WRITE_ONLY, m * 4)
         knl(rt.queue, (m,), None, *dscene.args(), np.int32(m), *ins, np.uint32(lo), np.uint32(hi),
-            np.int32(max_depth), d_L, d_t, d_r)
+            np.int32(max_depth), np.int32(splits), np.int32(light_samples), d_L, d_t, d_r)
         rays = np.empty(m, np.uint32)
         cl.enqueue_copy(rt.queue, L[a:b], d_L)
         cl.enqueue_copy(rt.queue, t[a:b], d_t)
@@ -140,10 +153,14 @@ def radiance_batch(dscene: DeviceScene, origins, normals, directions, ids, sampl
 
 
 def glossy_mc(dscene: DeviceScene, gbuf: GBuffer, n_dirs: int, seed: int = 0, sample0: int = 0,
-              max_depth: int = DEFAULT_MAX_DEPTH) -> GlossyResult:
-    """MC BRDF importance sampling of the glossy term with ``n_dirs`` rays per shading point."""
+              max_depth: int = DEFAULT_MAX_DEPTH, splits: int = 1,
+              light_samples: int = 1) -> GlossyResult:
+    """MC BRDF importance sampling of the glossy term with ``n_dirs`` rays per shading point;
+    ``splits`` and ``light_samples``: the secondary estimator at each ray's hit (see
+    :func:`radiance_batch`)."""
     if n_dirs < 1:
         raise ValueError(f"n_dirs must be >= 1, got {n_dirs}")
+    splits, light_samples = check_secondary(splits, light_samples)
     rt = dscene.rt
     t0 = time.perf_counter()
     lo, hi = split_seed(seed)
@@ -157,8 +174,11 @@ def glossy_mc(dscene: DeviceScene, gbuf: GBuffer, n_dirs: int, seed: int = 0, sa
     d_rays = cl.Buffer(rt.ctx, mf.WRITE_ONLY, rays.nbytes)
     rt.kernel("glossy.cl", "glossy_mc")(
         rt.queue, (gbuf.n,), None, *dscene.args(), np.int32(gbuf.n), *ins, np.int32(n_dirs),
-        np.uint32(sample0), np.uint32(lo), np.uint32(hi), np.int32(max_depth), d_out, d_rays)
+        np.uint32(sample0), np.uint32(lo), np.uint32(hi), np.int32(max_depth), np.int32(splits),
+        np.int32(light_samples), d_out, d_rays)
     cl.enqueue_copy(rt.queue, out, d_out)
     cl.enqueue_copy(rt.queue, rays, d_rays)
     return GlossyResult("mc", out.reshape(gbuf.height, gbuf.width, 3), time.perf_counter() - t0,
-                        int(rays.sum(dtype=np.int64)), parameters={"rays_per_point": n_dirs})
+                        int(rays.sum(dtype=np.int64)),
+                        parameters={"rays_per_point": n_dirs, "splits": splits,
+                                    "light_samples": light_samples})

@@ -38,10 +38,20 @@ def check_effort(effort: float) -> float:
 
 
 class MonteCarlo:
-    """BRDF importance sampling: ``effort`` rays per shading point (rounded, at least 1)."""
+    """BRDF importance sampling: ``effort`` rays per shading point (rounded, at least 1).
+
+    ``splits`` and ``light_samples`` choose the secondary estimator at each ray's hit (the
+    mean of that many continuations, each with that many light samples; see
+    :func:`pyclrender.integrators.glossy.radiance_batch`).
+    """
 
     name = "mc"
 
+    def __init__(self, splits: int = 1, light_samples: int = 1):
+        self.splits = splits
+        self.light_samples = light_samples
+
     def estimate(self, dscene, gbuf, effort, seed=0) -> GlossyResult:
         n = max(1, int(round(check_effort(effort))))
-        return glossy_mc(dscene, gbuf, n, seed=seed)
+        return glossy_mc(dscene, gbuf, n, seed=seed, splits=self.splits,
+                         light_samples=self.light_samples)
