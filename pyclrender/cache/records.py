@@ -21,6 +21,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..integrators.glossy import radiance_batch
+from .ball_pairs import ball_pairs_device
 
 
 def check_positive(name: str, value, integer: bool = False, allow_none: bool = False):
@@ -94,24 +95,31 @@ def harmonic_mean_distance(t: np.ndarray, axis: int = -1) -> np.ndarray:
         return np.where(m > 0, 1.0 / np.maximum(m, 1e-300), np.inf)
 
 
-def neighbour_pairs(points: np.ndarray, centres: np.ndarray, max_distance: float) -> tuple:
-    """All (i, k, |points[i] - centres[k]|) with distance <= max_distance, sorted by (i, k)."""
+def neighbour_pairs(points: np.ndarray, centres: np.ndarray, max_distance: float,
+                    rt=None) -> tuple:
+    """All (i, k, |points[i] - centres[k]|) with distance <= max_distance, sorted by (i, k);
+    searched on ``rt``'s device when given (:mod:`.ball_pairs`), else with a host kd-tree."""
     if len(points) == 0 or len(centres) == 0 or not max_distance > 0:
         e = np.zeros(0, np.int64)
         return e, e, np.zeros(0)
+    if rt is not None:
+        return ball_pairs_device(rt, points, centres, np.full(len(centres), float(max_distance)))
     m = cKDTree(points).sparse_distance_matrix(cKDTree(centres), float(max_distance),
                                                output_type="ndarray")
     order = np.lexsort((m["j"], m["i"]))
     return m["i"][order].astype(np.int64), m["j"][order].astype(np.int64), m["v"][order]
 
 
-def ball_pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple:
-    """All (i, k, |points[i] - centres[k]|) with distance <= radii[k], sorted by (i, k): one
-    radius search per centre, so a few large radii do not inflate every search."""
+def ball_pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, rt=None) -> tuple:
+    """All (i, k, |points[i] - centres[k]|) with distance <= radii[k], sorted by (i, k): on
+    ``rt``'s device when given (a hashed grid, :mod:`.ball_pairs`), else one host kd-tree radius
+    search per centre, so a few large radii do not inflate every search."""
     radii = np.asarray(radii, np.float64)
     e = np.zeros(0, np.int64)
     if len(points) == 0 or len(centres) == 0:
         return e, e, np.zeros(0)
+    if rt is not None:
+        return ball_pairs_device(rt, points, centres, radii)
     lists = cKDTree(points).query_ball_point(centres, radii, return_sorted=False)
     counts = np.fromiter((len(x) for x in lists), np.int64, len(lists))
     total = int(counts.sum())
@@ -152,10 +160,11 @@ def record_weights(p, n, pk, nk, rk, rule: WeightRule = WeightRule()) -> np.ndar
 
 
 def contributions(points, normals, rec_pos, rec_nrm, rec_radius,
-                  rule: WeightRule = WeightRule()) -> tuple:
-    """Records with a positive weight at each point: (point index, record index, weight)."""
+                  rule: WeightRule = WeightRule(), rt=None) -> tuple:
+    """Records with a positive weight at each point: (point index, record index, weight);
+    ``rt``: search the pairs on its device."""
     rec_radius = np.asarray(rec_radius, np.float64)
-    i, k, _ = ball_pairs(points, rec_pos, rec_radius)
+    i, k, _ = ball_pairs(points, rec_pos, rec_radius, rt)
     w = record_weights(np.asarray(points)[i], np.asarray(normals)[i], np.asarray(rec_pos)[k],
                        np.asarray(rec_nrm)[k], rec_radius[k], rule)
     keep = w > 0
@@ -176,7 +185,8 @@ def weight_sums(n_points: int, i: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.bincount(i, weights=w, minlength=n_points)
 
 
-def clamp_radii(positions: np.ndarray, radii: np.ndarray, max_iter: int = 64) -> np.ndarray:
+def clamp_radii(positions: np.ndarray, radii: np.ndarray, max_iter: int = 64,
+                rt=None) -> np.ndarray:
     """The largest radii R' <= R with R'_i <= R'_j + |p_i - p_j| for every pair.
 
     Computed as a parallel (Jacobi) fixed point: every sweep lowers all radii at once from the
@@ -187,7 +197,7 @@ def clamp_radii(positions: np.ndarray, radii: np.ndarray, max_iter: int = 64) ->
     if len(r) < 2:
         return r
     for _ in range(max_iter):
-        j, i, d = ball_pairs(positions, positions, r)  # j within R_i of i
+        j, i, d = ball_pairs(positions, positions, r, rt)  # j within R_i of i
         off = i != j
         i, j, d = i[off], j[off], d[off]
         bound = np.full(len(r), np.inf)
@@ -206,7 +216,8 @@ def point_priorities(ids: np.ndarray, seed: int) -> np.ndarray:
     return u[:, 0] + u[:, 1] * 2.0 ** -24  # 48 random bits: ties need equal ids
 
 
-def select_separated(points: np.ndarray, priority: np.ndarray, separation: np.ndarray) -> np.ndarray:
+def select_separated(points: np.ndarray, priority: np.ndarray, separation: np.ndarray,
+                     rt=None) -> np.ndarray:
     """A maximal subset with pairwise distances >= min(sep_i, sep_j), as a boolean mask.
 
     Luby-style parallel rounds: a point joins when its priority beats every undecided point
@@ -218,7 +229,7 @@ def select_separated(points: np.ndarray, priority: np.ndarray, separation: np.nd
     if n == 0:
         return chosen
     sep = np.broadcast_to(np.asarray(separation, np.float64), (n,))
-    i, j, d = neighbour_pairs(points, points, float(sep.max()))
+    i, j, d = neighbour_pairs(points, points, float(sep.max()), rt)
     keep = (i != j) & (d < np.minimum(sep[i], sep[j]))
     i, j = i[keep], j[keep]
     undecided = np.ones(n, bool)
@@ -262,7 +273,7 @@ def place_records(points: np.ndarray, normals: np.ndarray, ids: np.ndarray,
                   r_min: np.ndarray, r_max: np.ndarray,
                   create: Callable[[np.ndarray], np.ndarray], seed: int = 0,
                   rule: WeightRule = WeightRule(), coverage: float = 0.5,
-                  max_rounds: int = 8) -> Placement:
+                  max_rounds: int = 8, rt=None) -> Placement:
     """Place records in rounds until every point has weight sum >= ``coverage``.
 
     Round r proposes uncovered points at least ``r_max / 2**r`` apart (never closer than
@@ -280,6 +291,9 @@ def place_records(points: np.ndarray, normals: np.ndarray, ids: np.ndarray,
         Radius bounds at each point (pixel footprints times constants).
     create : callable
         Seeds records at the given point indices; returns their radii (k,).
+    rt : Runtime, optional
+        Search neighbours on its device (:mod:`.ball_pairs`) instead of host kd-trees; the
+        placement is the same up to fp32 ties at a radius (where weights and bounds are 0).
     """
     if not 0 < coverage <= 1:
         raise ValueError(f"coverage must lie in (0, 1], got {coverage!r}")
@@ -292,7 +306,7 @@ def place_records(points: np.ndarray, normals: np.ndarray, ids: np.ndarray,
     while True:
         rounds += 1
         if len(idx):
-            i, _, w = contributions(points, normals, points[idx], normals[idx], radius, rule)
+            i, _, w = contributions(points, normals, points[idx], normals[idx], radius, rule, rt)
             uncovered = weight_sums(n, i, w) < coverage
         else:
             uncovered = np.ones(n, bool)
@@ -306,9 +320,9 @@ def place_records(points: np.ndarray, normals: np.ndarray, ids: np.ndarray,
         else:
             sep = np.maximum(r_max[cand] / 2.0 ** rounds, r_min[cand])
             cand, sep = _cell_winners(points[cand], priority[cand], sep, cand)
-            new = cand[select_separated(points[cand], priority[cand], sep)]
+            new = cand[select_separated(points[cand], priority[cand], sep, rt)]
         r_new = np.asarray(create(new), np.float64)
         idx = np.concatenate([idx, new])
         raw = np.concatenate([raw, np.clip(r_new, r_min[new], r_max[new])])
-        radius = clamp_radii(points[idx], raw)
+        radius = clamp_radii(points[idx], raw, rt=rt)
     return Placement(idx, radius, rounds)

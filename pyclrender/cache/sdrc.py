@@ -138,6 +138,12 @@ class SDRC:
         and 0.082, 0.069, 0.059, 0.059 on Ward 0.3 for 4-15 % more total time; 4 light samples
         instead gave 0.054 and 0.106. MC itself is best with 1, 1 (splits 2 and 4 cost it 1.3
         and 2x the relMSE at equal time: a pixel's ray is not reused).
+    device_placement : bool, optional
+        Search the pixel-record and record-record neighbours of placement on the device
+        (a hashed grid, :mod:`.ball_pairs`) or with host kd-trees; the placement is the same.
+        None (default): the device when it is a GPU, else the host. On PoCL with 2 busy cores
+        the grid kernels were slower than cKDTree (chess 256 px, cache forced: placement 4.4 s
+        against 2.7 s), as the kd-tree is the better CPU algorithm for radii that span 32x.
     max_samples_per_record, max_total_samples : int, optional
         Memory caps of the cells (None: no cap); requests beyond them are not traced, and the
         directions they leave unanswered are traced from the pixel.
@@ -154,6 +160,7 @@ class SDRC:
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
                  mc_rays_per_effort: float = 64.0, splits: int = 8, light_samples: int = 1,
+                 device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
                  max_depth: int = DEFAULT_MAX_DEPTH):
@@ -174,6 +181,7 @@ class SDRC:
         self.mc_rays_per_effort = mc_rays_per_effort
         self.splits = splits
         self.light_samples = light_samples
+        self.device_placement = device_placement
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
         self.max_depth = max_depth
@@ -260,6 +268,10 @@ class _SDRCRun:
         self.n_eq = np.array([phong_equivalent_exponent(mt) for mt in self.scene.materials])
         self.res_of_material = cell_resolution(self.n_eq, m, opts.tolerance)
         self.rec_res = np.zeros(len(self.pixels), np.int32)
+        on_device = opts.device_placement
+        if on_device is None:
+            on_device = bool(self.rt.device.type & cl.device_type.GPU)
+        self.search_rt = self.rt if on_device else None
 
     def _trace(self, origins, normals, dirs, ids, samples, kind: str,
                max_depth: Optional[int] = None):
@@ -303,12 +315,13 @@ class _SDRCRun:
         t0 = time.perf_counter()
         self.placement = place_records(pos, nrm, P, self.o.r_min_px * fp, self.o.r_max_px * fp,
                                        self._create, seed=derived_seed(self.seed, 3),
-                                       rule=self.rule, coverage=self.o.coverage)
+                                       rule=self.rule, coverage=self.o.coverage,
+                                       rt=self.search_rt)
         rec = self.placement.point_index
         self.rec_pos = pos[rec]
         self.rec_ng = g.geometric_normal[P[rec]].astype(np.float64)
         i, k, w = contributions(pos, nrm, self.rec_pos, nrm[rec], self.placement.radius,
-                                self.rule)
+                                self.rule, self.search_rt)
         i, k, w = strongest(i, k, w, self.o.max_records_per_pixel)
         self.stage_s["placement"] += time.perf_counter() - t0 - self.stage_s["trace"]
         order = np.lexsort((k, -w, i))  # heaviest record first within a pixel
@@ -551,6 +564,7 @@ class _SDRCRun:
                 "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
                 "mc_rays_per_point": getattr(self, "n_mc", 0),
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
+                "device_placement": self.search_rt is not None,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
                 "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,
                 "probe_widening": self.o.probe_widening, "waves": self.o.waves,
