@@ -24,6 +24,7 @@ import math
 import time
 
 import numpy as np
+import pyopencl as cl
 import scipy.sparse
 
 from ..core.rng import uniform_numpy
@@ -58,6 +59,33 @@ def hemisphere_directions(seed: int, ids: np.ndarray, normals: np.ndarray, n: in
     phi = 2.0 * np.pi * u[..., 1]
     local = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
     return to_world_numpy(frame_numpy(normals)[:, None], local)
+
+
+def lobe_sh_tables_device(dscene, gbuf, pixels: np.ndarray, lmax: int, n_quad: int) -> np.ndarray:
+    """:func:`lobe_sh_tables` by kernel ``shrc_lobe_tables`` (one work item a pixel, fp32): at
+    512 px the numpy quadrature was SHRC's largest fixed cost (3.0 of 4.5 s at its lowest
+    effort on gloss-ladder at 256 px)."""
+    rt = dscene.rt
+    pixels = np.asarray(pixels, np.int64)
+    nc = (lmax + 1) ** 2
+    out = np.zeros((len(pixels), nc, 3), np.float32)
+    if len(pixels) == 0:
+        return out.astype(np.float64)
+    mf = cl.mem_flags
+
+    def buf(a):
+        return cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a))
+
+    d_out = cl.Buffer(rt.ctx, mf.WRITE_ONLY, out.nbytes)
+    n = len(pixels)
+    launch = n if rt.oclgrind else (n + 4095) // 4096 * 4096  # one shape: PoCL compiles per shape
+    rt.kernel("shrc.cl", "shrc_lobe_tables")(
+        rt.queue, (launch,), None, *dscene.args(), np.int32(n), buf(pixels.astype(np.int32)),
+        buf(gbuf.shading_normal), buf(gbuf.geometric_normal), buf(gbuf.wo), buf(gbuf.material),
+        np.int32(lmax), np.int32(n_quad), buf(stratified_uniforms(n_quad).astype(np.float32)),
+        d_out)
+    cl.enqueue_copy(rt.queue, out, d_out)
+    return out.astype(np.float64)
 
 
 def lobe_sh_tables(records, gbuf, pixels: np.ndarray, lmax: int, n_quad: int,
@@ -242,7 +270,7 @@ class SHRC:
         wm = scipy.sparse.csr_matrix((w, (i, k)), shape=(len(cached), len(lam)))
         wsum = np.asarray(wm.sum(axis=1)).ravel()
         Lam = (wm @ lam.reshape(len(lam), -1)).reshape(len(cached), -1, 3) / wsum[:, None, None]
-        f = lobe_sh_tables(records, gbuf, cached, lmax, self.n_quad)
+        f = lobe_sh_tables_device(dscene, gbuf, cached, lmax, self.n_quad)
         band = np.arange((lmax + 1) ** 2)[None, :] < ((orders + 1) ** 2)[:, None]
         value = np.einsum("plc,plc->pc", f * band[..., None], Lam)
         return np.maximum(value, 0.0), rays[0], pl.point_index, pl.radius
