@@ -2,21 +2,24 @@
  * the world-frame SH coefficients of f_glossy cos(theta) for the pixel's view direction, by a
  * fixed quadrature: the same n_quad stratified uniforms for every pixel, mapped through the
  * lobe's sampling routine, weight f cos / (pdf n_quad); samples below the shading or geometric
- * surface count as zero. One work item a pixel; out[(i * nc + c) * 3 + channel]. */
+ * surface count as zero. One work item a pixel; out[(i * nc + c) * 3 + channel], bands above the
+ * pixel's order[i] left 0 (SHRC multiplies them by 0 anyway). */
 #include "pathtrace.h"
 #include "sh.h"
 
 __kernel void shrc_lobe_tables(SCENE_PARAMS, const int n, __global const int *pixel,
                                __global const float *ns, __global const float *ng,
                                __global const float *wo_world, __global const int *material,
-                               const int lmax, const int n_quad, __global const float *uq,
-                               __global float *out)
+                               const int lmax, __global const int *order, const int n_quad,
+                               __global const float *uq, __global float *out)
 {
     const int i = get_global_id(0);
     if (i >= n) return;
     SCENE_MAKE(S);
     const int px = pixel[i];
     const int nc = SH_N_COEFFS(lmax);
+    const int lp = clamp(order[i], 0, lmax);  /* the pixel's own band limit: zeros above it */
+    const int np = SH_N_COEFFS(lp);
     float3 acc[SH_MAX_COEFFS];
     for (int c = 0; c < nc; ++c) acc[c] = (float3)(0.0f);
     const int mi = material[px];
@@ -34,8 +37,8 @@ __kernel void shrc_lobe_tables(SCENE_PARAMS, const int n, __global const int *pi
             if (dot(d, gn) <= 0.0f) continue;
             const float3 w = bsdf_glossy(&m, wi, wo) * (wi.z / (pdf * (float)n_quad));
             float y[SH_MAX_COEFFS];
-            sh_eval(d.x, d.y, d.z, lmax, y);
-            for (int c = 0; c < nc; ++c) acc[c] += w * y[c];
+            sh_eval(d.x, d.y, d.z, lp, y);
+            for (int c = 0; c < np; ++c) acc[c] += w * y[c];
         }
     }
     for (int c = 0; c < nc; ++c) vstore3(acc[c], i * nc + c, out);

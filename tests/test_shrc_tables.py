@@ -23,6 +23,12 @@ def test_lobe_tables_kernel_equals_the_numpy_quadrature(rt):
     err = np.abs(got - want) / scale  # fp32 sums of n_quad terms (measured: 2e-6)
     assert err.max() < 1e-4, err.max()
     assert len(lobe_sh_tables_device(ds, g, px[:0], lmax, n_quad)) == 0
+    # per-pixel orders: the bands up to each pixel's order as before, zeros above
+    orders = np.arange(len(px)) % (lmax + 1)
+    part = lobe_sh_tables_device(ds, g, px, lmax, n_quad, orders)
+    band = np.arange((lmax + 1) ** 2)[None, :] < ((orders + 1) ** 2)[:, None]
+    np.testing.assert_array_equal(part[~band], 0)
+    np.testing.assert_allclose(part[band], got[band], rtol=1e-5, atol=1e-7)
     # a pixel without a glossy lobe gets zeros
     diffuse = np.flatnonzero(~glossy_pixels(scene.material_records(), g) & g.hit)[:2]
     assert np.all(lobe_sh_tables_device(ds, g, diffuse, lmax, n_quad) == 0)

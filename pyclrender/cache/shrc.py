@@ -61,10 +61,12 @@ def hemisphere_directions(seed: int, ids: np.ndarray, normals: np.ndarray, n: in
     return to_world_numpy(frame_numpy(normals)[:, None], local)
 
 
-def lobe_sh_tables_device(dscene, gbuf, pixels: np.ndarray, lmax: int, n_quad: int) -> np.ndarray:
-    """:func:`lobe_sh_tables` by kernel ``shrc_lobe_tables`` (one work item a pixel, fp32): at
-    512 px the numpy quadrature was SHRC's largest fixed cost (3.0 of 4.5 s at its lowest
-    effort on gloss-ladder at 256 px)."""
+def lobe_sh_tables_device(dscene, gbuf, pixels: np.ndarray, lmax: int, n_quad: int,
+                          orders=None) -> np.ndarray:
+    """:func:`lobe_sh_tables` by kernel ``shrc_lobe_tables`` (one work item a pixel, fp32),
+    with bands above each pixel's ``orders`` (default ``lmax``) left 0. The numpy quadrature was
+    SHRC's largest fixed cost: 3.0 of 4.5 s at its lowest effort on gloss-ladder at 256 px;
+    35 s against 6 s for the kernel at 512 px, lmax 8 (2 busy cores)."""
     rt = dscene.rt
     pixels = np.asarray(pixels, np.int64)
     nc = (lmax + 1) ** 2
@@ -78,11 +80,13 @@ def lobe_sh_tables_device(dscene, gbuf, pixels: np.ndarray, lmax: int, n_quad: i
 
     d_out = cl.Buffer(rt.ctx, mf.WRITE_ONLY, out.nbytes)
     n = len(pixels)
+    orders = np.broadcast_to(np.asarray(lmax if orders is None else orders, np.int32), (n,))
     launch = n if rt.oclgrind else (n + 4095) // 4096 * 4096  # one shape: PoCL compiles per shape
     rt.kernel("shrc.cl", "shrc_lobe_tables")(
         rt.queue, (launch,), None, *dscene.args(), np.int32(n), buf(pixels.astype(np.int32)),
         buf(gbuf.shading_normal), buf(gbuf.geometric_normal), buf(gbuf.wo), buf(gbuf.material),
-        np.int32(lmax), np.int32(n_quad), buf(stratified_uniforms(n_quad).astype(np.float32)),
+        np.int32(lmax), buf(orders), np.int32(n_quad),
+        buf(stratified_uniforms(n_quad).astype(np.float32)),
         d_out)
     cl.enqueue_copy(rt.queue, out, d_out)
     return out.astype(np.float64)
@@ -270,7 +274,7 @@ class SHRC:
         wm = scipy.sparse.csr_matrix((w, (i, k)), shape=(len(cached), len(lam)))
         wsum = np.asarray(wm.sum(axis=1)).ravel()
         Lam = (wm @ lam.reshape(len(lam), -1)).reshape(len(cached), -1, 3) / wsum[:, None, None]
-        f = lobe_sh_tables_device(dscene, gbuf, cached, lmax, self.n_quad)
+        f = lobe_sh_tables_device(dscene, gbuf, cached, lmax, self.n_quad, orders)
         band = np.arange((lmax + 1) ** 2)[None, :] < ((orders + 1) ** 2)[:, None]
         value = np.einsum("plc,plc->pc", f * band[..., None], Lam)
         return np.maximum(value, 0.0), rays[0], pl.point_index, pl.radius
