@@ -63,6 +63,10 @@ def test_harness_writes_csv_chart_crops_and_exrs(rt, tmp_path):
         assert all(math.isfinite(r[k]) for k in ("relmse_glossy", "rmse_glossy", "relmse_beauty"))
         assert r["rmse_glossy"] >= 0
     summary = json.loads((out / "summary.json").read_text())
+    # which secondary estimator each method used is reported (MC: one path, SDRC: split)
+    assert summary["methods"]["mc"]["secondary_estimator"].startswith("one path")
+    if "sdrc" in summary["methods"]:
+        assert "continuations" in summary["methods"]["sdrc"]["secondary_estimator"]
     for m in a["methods"]:
         if m not in REGISTRY:  # reported as skipped, never faked
             assert m in summary["skipped"] and any(m in msg and "skipped" in msg
@@ -312,3 +316,13 @@ def test_calibration_never_asks_a_method_for_more_than_its_own_limit():
     shrc = SHRC()
     assert round(shrc.samples_per_effort * shrc.max_effort) <= MAX_SEED_RAYS
     assert round(shrc.samples_per_effort * shrc.max_effort * 1.01) > MAX_SEED_RAYS
+
+
+def test_secondary_estimator_labels():
+    from pyclrender.benchmarks.glossy import secondary_estimator
+    assert secondary_estimator("mc", {"splits": 1, "light_samples": 1}).startswith("one path")
+    assert secondary_estimator("shrc", {}).startswith("one path")
+    s = secondary_estimator("sdrc", {"splits": 8, "light_samples": 1})
+    assert s.startswith("stored samples: 8 continuations") and "hand-over to MC: one path" in s
+    assert secondary_estimator("mc", {"splits": 2, "light_samples": 3}).startswith(
+        "2 continuations sharing the ray, 3 light samples")

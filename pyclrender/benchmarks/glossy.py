@@ -248,6 +248,21 @@ def _effective_samples(rows: list, paths: dict, glossy_pixels: int) -> None:
             r["effective_samples_per_path"] = c / r["relmse_glossy"] / p
 
 
+def secondary_estimator(method: str, parameters: dict) -> str:
+    """What estimates the radiance along each ray a method traces (the light reflected at the
+    ray's hit), from its run's parameters: one path unless the method says otherwise."""
+    splits = int(parameters.get("splits", 1))
+    lights = int(parameters.get("light_samples", 1))
+    one = "one path (1 light sample and 1 continuation at the hit)"
+    if splits == 1 and lights == 1:
+        return one
+    what = (f"{splits} continuations sharing the ray, {lights} light sample"
+            f"{'s' if lights > 1 else ''} each at the hit")
+    if method == "sdrc":  # its stored samples; the MC that takes handed-over materials: one path
+        return f"stored samples: {what}; hand-over to MC: {one}"
+    return what
+
+
 def _resolution(scene, width: int) -> tuple:
     """(width, height) with the scene camera's aspect kept."""
     w, h = scene.camera.width, scene.camera.height
@@ -396,7 +411,10 @@ def bench_glossy(rt, scene_name: str, budgets: Optional[Sequence[float]], out_di
                           ref.pt_glossy[mask].mean() / max(G[mask].mean(), 1e-30))},
         "crop_window": {"y0": window[0], "y1": window[1], "x0": window[2], "x1": window[3]},
         "methods": {m: {"cost_model_s": dict(zip(("a", "b"), models[m].fit())),
-                        "calibration": models[m].points} for m in runnable},
+                        "calibration": models[m].points,
+                        "secondary_estimator": secondary_estimator(m, next(
+                            (r["parameters"] for r in runs if r["method"] == m), {}))}
+                    for m in runnable},
         "skipped": skipped, "runs": runs, "rows": rows, "material_rows": mat_rows,
     }
     with atomic_path(out / "summary.json") as tmp:

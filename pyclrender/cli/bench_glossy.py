@@ -108,6 +108,8 @@ def run(args) -> int:
                            f"{k}=({len(v)} entries, see summary.json)"
                            for k, v in sorted(r["parameters"].items()))
         print(f"  {r['method']} at {r['budget_s']:g} s: effort {r['effort']:.4g} ({params})")
+    for m, info in summary["methods"].items():
+        print(f"  {m} secondary estimator: {info.get('secondary_estimator', '?')}")
     for r in summary["runs"]:
         by = r["parameters"].get("rays_by_purpose")
         if isinstance(by, dict):
