@@ -123,6 +123,9 @@ class SDRC:
         radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
         gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
         gave 0.57 and 0.42 of MC's relMSE, 4.8 and 3.3 (Phong 30, Ward 0.1) 5.0 and 1.7 times.
+        With split stored samples (effort 2): 4 caches Phong 30 at relMSE 0.026 against 0.049
+        handed over, for 2.4x the time MC would give it; 2.5 also caches Ward 0.1 (0.052
+        against 0.068) and cost 2.2x the whole run. 8 stays.
     mc_rays_per_effort : float, default 64
         Rays per pixel of the MC that takes the handed-over materials (round(this * effort)).
         64: a handed-over pixel then costs about what a cached one does (gloss-ladder, 512 px:
