@@ -30,6 +30,9 @@ def register(sub, add_device_option) -> None:
     budget.add_argument("--time", type=float, metavar="SECONDS", help="render for this long")
     p.add_argument("--width", type=int, help="image width (default: the scene's)")
     p.add_argument("--height", type=int, help="image height (default: the scene's)")
+    p.add_argument("--frame", type=float, metavar="T",
+                   help="render frame T of an animated scene (keyframes interpolated; default: "
+                        "the first frame)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-depth", type=int, default=64, help="bounces at most (default 64)")
     p.add_argument("--exposure", type=float, default=0.0, help="PNG preview exposure in stops")
@@ -76,6 +79,10 @@ def run(args) -> int:
     except ValueError as exc:
         raise UsageError(f"--integrator {args.integrator}: {exc}") from None
     scene = load_scene(args.scene)
+    frame = None
+    if args.frame is not None or scene.animation is not None:
+        frame = args.frame if args.frame is not None else scene.animation.start
+        scene = scene.at_frame(frame)   # a SceneError names the frame range
     if args.width or args.height:
         cam = scene.camera
         w = args.width or max(1, round(args.height * cam.aspect))
@@ -95,12 +102,13 @@ def run(args) -> int:
                              seed=args.seed, max_depth=args.max_depth, progress=tick)
     finally:
         rt.close()
-    meta = {"scene": scene.name, "spp": result.spp, "seed": result.seed, "device": result.device,
+    meta = {"scene": scene.name, **({"frame": f"{frame:g}"} if frame is not None else {}),
+            "spp": result.spp, "seed": result.seed, "device": result.device,
             "seconds": f"{result.seconds:.3f}", "rays": result.rays, **exr_metadata(result)}
     write_exr(out, result.layers, meta)
     png = out.with_suffix(".png")
     write_png(png, result.layers["beauty"], exposure=args.exposure)
-    summary = {"scene": scene.name, "resolution": [scene.camera.width, scene.camera.height],
+    summary = {"scene": scene.name, "frame": frame, "resolution": [scene.camera.width, scene.camera.height],
                "triangles": scene.n_triangles, "integrator": args.integrator, "spp": result.spp,
                "seconds": result.seconds, "rays": result.rays,
                "mrays_per_s": result.rays_per_second / 1e6, "device": result.device,
@@ -111,7 +119,8 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
     else:
-        print(f"{scene.name}: {summary['resolution'][0]}x{summary['resolution'][1]}, "
+        at = f" frame {frame:g}" if frame is not None else ""
+        print(f"{scene.name}{at}: {summary['resolution'][0]}x{summary['resolution'][1]}, "
               f"{scene.n_triangles:,} triangles, {result.spp} spp in {result.seconds:.2f} s "
               f"on {result.device}")
         if args.integrator != "path":

@@ -14,7 +14,8 @@ from .format import load_toml_scene
 from .mitsuba import load_mitsuba_scene
 from .model import Scene
 
-_BUILTIN = {"cornell-glossy": "cornell_glossy", "chess": "chess", "gloss-ladder": "gloss_ladder"}
+_BUILTIN = {"cornell-glossy": "cornell_glossy", "chess": "chess", "gloss-ladder": "gloss_ladder",
+            "cornell-animated": "cornell_animated"}
 _CAMERA_OVERRIDES = ("width", "height")
 
 

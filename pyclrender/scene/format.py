@@ -6,6 +6,7 @@ cannot silently fall back to a default. :func:`save_scene` writes geometry inlin
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import tomllib
@@ -36,6 +37,8 @@ _EMITTER_KEYS = {"point": {"position", "intensity"},
                           "beam_width"},
                  "environment": {"radiance", "file", "scale", "transform"}}
 _CAMERA_KEYS = {"eye", "target", "up", "fov", "width", "height"}
+_ANIMATED_KEYS = {"keyframes", "pivot"}          # on a shape or the camera
+_ANIMATION_KEYS = {"start", "end", "fps"}
 
 
 def _check_keys(table: dict, allowed: set, where: str) -> None:
@@ -115,8 +118,8 @@ def _resolve(base: Path, name, where: str) -> Path:
 
 def _shape(b: SceneBuilder, t: dict, i: int, base: Path, where: str) -> None:
     kind = _typed(t, _SHAPE_KEYS, where)
-    _check_keys(t, _SHAPE_KEYS[kind] | {"name", "type", "material", "emission", "transform"},
-                where)
+    _check_keys(t, _SHAPE_KEYS[kind] | {"name", "type", "material", "emission", "transform"}
+                | _ANIMATED_KEYS, where)
     if "material" not in t:
         raise SceneError(f"{where}: material: every shape names a material")
     m = parse_transform(t["transform"], where) if "transform" in t else None
@@ -145,6 +148,50 @@ def _shape(b: SceneBuilder, t: dict, i: int, base: Path, where: str) -> None:
         v, f, n = getattr(shapes, kind)()
     b.add_mesh(name, v, f, t["material"], transform=m, normals=n, emission=t.get("emission"),
                source=source)
+    return name
+
+
+def _track(t: dict, where: str):
+    """The keyframe track of a shape or camera table, or None when it has no keyframes."""
+    from .animation import Track, parse_keyframes
+    from .transforms import _vec3
+
+    if "keyframes" not in t:
+        if "pivot" in t:
+            raise SceneError(f"{where}: pivot: given without keyframes")
+        return None
+    track = parse_keyframes(t["keyframes"], where)
+    try:
+        pivot = tuple(_vec3(t.get("pivot", [0, 0, 0]), "pivot"))
+    except ValueError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+    return Track(track.keys, pivot)
+
+
+def _animation(doc: dict, tracks: dict, camera_track, source: str):
+    from .animation import Animation
+
+    table = doc.get("animation")
+    if table is None:
+        if tracks or camera_track is not None:
+            raise SceneError(f"{source}: animation: keyframes need an [animation] table "
+                             f"(start, end, fps)")
+        return None
+    if not isinstance(table, dict):
+        raise SceneError(f"{source}: animation: must be a table, got {table!r}")
+    _check_keys(table, _ANIMATION_KEYS, f"{source}: [animation]")
+    for k in ("start", "end"):
+        v = table.get(k, 0)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise SceneError(f"{source}: [animation]: {k} must be an integer frame, got {v!r}")
+    fps = table.get("fps", 24.0)
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)):
+        raise SceneError(f"{source}: [animation]: fps must be a number, got {fps!r}")
+    try:
+        return Animation(table.get("start", 0), table.get("end", 0), float(fps), tracks,
+                         camera_track)
+    except SceneError as exc:
+        raise SceneError(f"{source}: [animation]: {exc}") from None
 
 
 def _emitter(t: dict, base: Path, where: str) -> Emitter:
@@ -181,23 +228,41 @@ def _emitter(t: dict, base: Path, where: str) -> Emitter:
 def scene_from_dict(doc: dict, source: str = "<dict>", base: Optional[Path] = None) -> Scene:
     """A Scene from the parsed TOML document ``doc``; ``base`` resolves relative files."""
     base = Path(base) if base is not None else Path.cwd()
-    _check_keys(doc, {"name", "camera", "material", "shape", "emitter"}, source)
+    _check_keys(doc, {"name", "camera", "material", "shape", "emitter", "animation"}, source)
     b = SceneBuilder(str(doc.get("name", Path(source).stem)))
     cam = doc.get("camera")
     if not isinstance(cam, dict):
         raise SceneError(f"{source}: camera: a [camera] table is required")
-    _check_keys(cam, _CAMERA_KEYS, f"{source}: [camera]")
+    _check_keys(cam, _CAMERA_KEYS | _ANIMATED_KEYS, f"{source}: [camera]")
+    camera_track = _track(cam, f"{source}: [camera]")
     try:
-        b.camera = Camera(**cam)
+        b.camera = Camera(**{k: v for k, v in cam.items() if k not in _ANIMATED_KEYS})
     except SceneError as exc:
         raise SceneError(f"{source}: [camera]: {exc}") from None
     for i, t in enumerate(doc.get("material", [])):
         b.add_material(_material(t, f"{source}: material[{i}]"))
+    tracks = {}
     for i, t in enumerate(doc.get("shape", [])):
-        _shape(b, t, i, base, f"{source}: shape[{i}]")
+        where = f"{source}: shape[{i}]"
+        name = _shape(b, t, i, base, where)
+        track = _track(t, where)
+        if track is not None:
+            if name in tracks:
+                raise SceneError(f"{where}: name: {name!r} is animated twice (names of "
+                                 f"animated shapes must be unique)")
+            tracks[name] = track
     for i, t in enumerate(doc.get("emitter", [])):
         b.add_emitter(_emitter(t, base, f"{source}: emitter[{i}]"))
-    return b.build()
+    scene = b.build()
+    animation = _animation(doc, tracks, camera_track, source)
+    if animation is None:
+        return scene
+    names = [s.name for s in scene.shapes]
+    for name in tracks:
+        if names.count(name) > 1:
+            raise SceneError(f"{source}: shape: name {name!r} is animated but {names.count(name)}"
+                             f" shapes have it (names of animated shapes must be unique)")
+    return dataclasses.replace(scene, animation=animation)
 
 
 def load_toml_scene(path) -> Scene:

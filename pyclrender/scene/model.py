@@ -80,6 +80,7 @@ class Scene:
     normals: Optional[np.ndarray] = None
     shapes: tuple = ()
     name: str = "scene"
+    animation: Optional[object] = None
 
     @property
     def n_triangles(self) -> int:
@@ -141,4 +142,35 @@ class Scene:
         return Scene(self.vertices, self.triangles, self.triangle_material,
                      self.triangle_emitter, self.materials, self.emitters,
                      self.camera.with_resolution(width, height), self.normals, self.shapes,
-                     self.name)
+                     self.name, self.animation)
+
+    def at_frame(self, t: float) -> "Scene":
+        """The static scene of frame ``t``: animated shapes moved from their rest pose, the
+        camera moved by its track. A scene without animation has only frame 0."""
+        from .animation import Animation
+        from .transforms import apply_normals, apply_points
+
+        anim = self.animation if self.animation is not None else Animation()
+        anim.check_frame(t, f"scene {self.name!r}: frame")
+        verts = self.vertices
+        normals = self.normals
+        if anim.shapes:
+            verts = verts.copy()
+            normals = None if normals is None else normals.copy()
+            for s in self.shapes:
+                track = anim.shapes.get(s.name)
+                if track is None:
+                    continue
+                m = track.matrix(t)
+                verts[s.vertices] = apply_points(m, self.vertices[s.vertices]).astype(np.float32)
+                if normals is not None:
+                    normals[s.vertices] = apply_normals(m, self.normals[s.vertices])
+        cam = self.camera
+        if anim.camera is not None:
+            m = anim.camera.matrix(t)
+            eye, target = apply_points(m, np.array([cam.eye, cam.target]))
+            up = m[:3, :3] @ np.asarray(cam.up)
+            cam = Camera(tuple(eye), tuple(target), tuple(up), cam.fov, cam.width, cam.height)
+        return Scene(verts, self.triangles, self.triangle_material, self.triangle_emitter,
+                     self.materials, self.emitters, cam, normals, self.shapes,
+                     f"{self.name}", None)
