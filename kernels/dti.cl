@@ -1,0 +1,221 @@
+/* Direct-to-indirect transfer of animation relighting (pyclrender/animation/).
+ *
+ * An entry T[i, j] of one frame carries light leaving gather j (diffuse) to the eye through view
+ * sample i, in one bounce:  T = G V  with the exact, cheap geometric factor
+ *     G = s_i(w_ij) max(0, cos_i) max(0, cos_j) / max(r^2, r2_min) A_j
+ * (s_i = the mean over rgb of the view sample's BRDF from w_ij to the eye; its colour is a
+ * per-row factor the host applies) and the visibility V in {0, 1} that costs a shadow ray, traced
+ * by bvh_any_hit. The numpy references are in pyclrender/animation/entries.py.
+ *
+ * View samples: 12 floats each (position, shading normal, geometric normal, direction to the
+ * eye), material index (-1: the pixel saw nothing). Gathers: 8 floats each (position, winding
+ * normal, area weight, unused). Lights: dti_light_t, mirrored by pyclrender.animation.lights.
+ */
+#include "bvh.h"
+#include "brdf.h"
+#include "frame.h"
+#include "dti.h"
+
+
+
+inline float3 f3(__global const float *p) { return vload3(0, p); }
+
+/* A ray origin off the surface at p (geometric normal ng) on the side of d. */
+inline float3 dti_offset(float3 p, float3 ng, float3 d, float eps)
+{
+    const float scale = eps * (1.0f + fmax(fabs(p.x), fmax(fabs(p.y), fabs(p.z))));
+    return p + (dot(d, ng) >= 0.0f ? scale : -scale) * ng;
+}
+
+/* G of view sample i and gather j; fills the shadow ray (origin, unit direction, tmax). */
+inline float dti_geometry(__global const float *view, __global const int *vmat,
+                          __global const float *gath, __global const Material *materials,
+                          const int i, const int j, const float r2_min, const float eps,
+                          float3 *o, float3 *d, float *tmax)
+{
+    const int m = vmat[i];
+    if (m < 0) return 0.0f;
+    __global const float *v = view + 12 * i;
+    __global const float *g = gath + 8 * j;
+    const float3 x = f3(v), ns = f3(v + 3), ng = f3(v + 6), wo = f3(v + 9);
+    const float3 y = f3(g), nj = f3(g + 3);
+    float3 w = y - x;
+    const float r2 = dot(w, w);
+    if (!(r2 > 0.0f)) return 0.0f;
+    const float r = sqrt(r2);
+    w /= r;
+    const float ci = dot(ns, w), cj = -dot(nj, w);
+    if (ci <= 0.0f || cj <= 0.0f || dot(ng, w) <= 0.0f) return 0.0f;
+    const frame_t f = frame_from_normal(ns);
+    const float3 fr = brdf_eval_global(materials, (uint)m, frame_to_local(f, w),
+                                       frame_to_local(f, wo));
+    const float s = (fr.x + fr.y + fr.z) * (1.0f / 3.0f);
+    *o = dti_offset(x, ng, w, eps);
+    *d = w;
+    const float scale_j = eps * (1.0f + fmax(fabs(y.x), fmax(fabs(y.y), fabs(y.z))));
+    *tmax = length(y - *o) * (1.0f - 1e-4f) - scale_j;
+    return s * ci * cj / fmax(r2, r2_min) * g[6];
+}
+
+/* Full rows: entry (b, j) of rows[b] for every gather j; v[] only when trace != 0. */
+__kernel void dti_rows(const uint n_rows, const uint n_gathers, __global const int *rows,
+                       __global const float *view, __global const int *vmat,
+                       __global const float *gath, __global const Material *materials,
+                       __global const bvh_node_t *nodes, __global const float *tri_verts,
+                       const float r2_min, const float eps, const int trace,
+                       __global float *g_out, __global uchar *v_out)
+{
+    const size_t gid = get_global_id(0);
+    if (gid >= (size_t)n_rows * n_gathers) return;
+    const int b = (int)(gid / n_gathers), j = (int)(gid % n_gathers);
+    float3 o, d;
+    float tmax;
+    const float g = dti_geometry(view, vmat, gath, materials, rows[b], j, r2_min, eps,
+                                 &o, &d, &tmax);
+    g_out[gid] = g;
+    if (trace)
+        v_out[gid] = (g > 0.0f && tmax > 0.0f) ? (uchar)!bvh_any_hit(nodes, tri_verts, o, d,
+                                                                      0.0f, tmax) : (uchar)0;
+}
+
+/* Scattered entries (rows[k], cols[k]): G and V. */
+__kernel void dti_pairs(const uint n, __global const int *rows, __global const int *cols,
+                        __global const float *view, __global const int *vmat,
+                        __global const float *gath, __global const Material *materials,
+                        __global const bvh_node_t *nodes, __global const float *tri_verts,
+                        const float r2_min, const float eps,
+                        __global float *g_out, __global uchar *v_out)
+{
+    const uint k = get_global_id(0);
+    if (k >= n) return;
+    float3 o, d;
+    float tmax;
+    const float g = dti_geometry(view, vmat, gath, materials, rows[k], cols[k], r2_min, eps,
+                                 &o, &d, &tmax);
+    g_out[k] = g;
+    v_out[k] = (g > 0.0f && tmax > 0.0f) ? (uchar)!bvh_any_hit(nodes, tri_verts, o, d, 0.0f, tmax)
+                                         : (uchar)0;
+}
+
+/* Spot falloff as Mitsuba's (and kernels/lights.h): 1 inside the beam, smoothstep to the cutoff. */
+inline float dti_spot(__global const dti_light_t *l, float3 to_point)
+{
+    const float c = dot(f3(l->direction), to_point);
+    if (c <= l->cos_cutoff) return 0.0f;
+    if (c >= l->cos_beam) return 1.0f;
+    const float cutoff = acos(l->cos_cutoff), beam = acos(l->cos_beam);
+    const float t = clamp((cutoff - acos(c)) / (cutoff - beam), 0.0f, 1.0f);
+    return t * t * (3.0f - 2.0f * t);
+}
+
+/* Direct light reflected at point p: sum over lights of f(wi, wo) L cos / pdf with shadow rays.
+ * diffuse_only != 0 (gathers): f = albedo / pi of the material (gathers are diffuse), wo unused. */
+inline float3 dti_direct_at(float3 p, float3 ns, float3 ng, float3 wo, int m, int diffuse_only,
+                            __global const Material *materials,
+                            __global const dti_light_t *lights, int n_lights,
+                            __global const bvh_node_t *nodes, __global const float *tri_verts,
+                            float eps)
+{
+    float3 sum = (float3)(0.0f);
+    if (m < 0) return sum;
+    const frame_t f = frame_from_normal(ns);
+    const float3 wo_l = frame_to_local(f, wo);
+    const Material mat = materials[m];
+    const float3 kd = (float3)(mat.diffuse[0], mat.diffuse[1], mat.diffuse[2]) * BRDF_INV_PI;
+    for (int li = 0; li < n_lights; ++li) {
+        __global const dti_light_t *l = lights + li;
+        const int n = l->kind == DTI_LIGHT_AREA ? l->samples : 1;
+        const float3 c = f3(l->position), col = f3(l->color);
+        for (int a = 0; a < n; ++a) {
+            for (int b = 0; b < n; ++b) {
+                float3 q = c, e = col;
+                if (l->kind == DTI_LIGHT_AREA) {
+                    const float su = 2.0f * ((float)a + 0.5f) / (float)n - 1.0f;
+                    const float sv = 2.0f * ((float)b + 0.5f) / (float)n - 1.0f;
+                    q = c + su * f3(l->edge_u) + sv * f3(l->edge_v);
+                }
+                float3 w = q - p;
+                const float r2 = dot(w, w);
+                if (!(r2 > 0.0f)) continue;
+                const float r = sqrt(r2);
+                w /= r;
+                const float cos_p = dot(ns, w);
+                if (cos_p <= 0.0f || dot(ng, w) <= 0.0f) continue;
+                if (l->kind == DTI_LIGHT_AREA) {
+                    const float cos_l = -dot(f3(l->direction), w);
+                    if (cos_l <= 0.0f) continue;
+                    const float area = 4.0f * length(f3(l->edge_u)) * length(f3(l->edge_v));
+                    e *= cos_l * area / (float)(n * n);
+                } else if (l->kind == DTI_LIGHT_SPOT) {
+                    e *= dti_spot(l, -w);
+                }
+                if (e.x <= 0.0f && e.y <= 0.0f && e.z <= 0.0f) continue;
+                const float3 o = dti_offset(p, ng, w, eps);
+                if (bvh_any_hit(nodes, tri_verts, o, w, 0.0f, length(q - o) * (1.0f - 1e-5f)))
+                    continue;
+                const float3 fr = diffuse_only ? kd : brdf_eval(&mat, frame_to_local(f, w), wo_l);
+                sum += fr * e * (cos_p / r2);
+            }
+        }
+    }
+    return sum;
+}
+
+/* Direct light at points: view samples (12 floats) or gathers (8 floats, diffuse_only). */
+__kernel void dti_direct(const uint n, __global const float *pts, const int stride,
+                         __global const int *mat, const int diffuse_only,
+                         __global const Material *materials,
+                         __global const dti_light_t *lights, const int n_lights,
+                         __global const bvh_node_t *nodes, __global const float *tri_verts,
+                         const float eps, __global float *out)
+{
+    const uint k = get_global_id(0);
+    if (k >= n) return;
+    __global const float *p = pts + (size_t)stride * k;
+    const float3 x = f3(p), ns = f3(p + 3);
+    const float3 ng = diffuse_only ? ns : f3(p + 6);
+    const float3 wo = diffuse_only ? ns : f3(p + 9);
+    vstore3(dti_direct_at(x, ns, ng, wo, mat[k], diffuse_only, materials, lights, n_lights,
+                          nodes, tri_verts, eps), k, out);
+}
+
+/* Per cluster c and basis vector k (row 0: the mean): proj[c, k] = sum_j basis[c, k, j] B_j (rgb),
+ * with Kahan summation over the gathers. */
+__kernel void dti_project(const uint n_clusters, const uint n_basis, const uint n_gathers,
+                          __global const float *basis, __global const float *radiance,
+                          __global float *proj)
+{
+    const uint gid = get_global_id(0);
+    if (gid >= n_clusters * n_basis) return;
+    __global const float *row = basis + (size_t)gid * n_gathers;
+    float3 s = (float3)(0.0f), comp = (float3)(0.0f);
+    for (uint j = 0; j < n_gathers; ++j) {
+        const float3 y = row[j] * vload3(j, radiance) - comp;
+        const float3 t = s + y;
+        comp = (t - s) - y;
+        s = t;
+    }
+    vstore3(s, gid, proj);
+}
+
+/* Per view sample: indirect = colour (rgb) x (proj[label, 0] + sum_k coef[k] proj[label, 1 + k]);
+ * beauty = direct + indirect. Rows with label -1 (missed pixels) are black. */
+__kernel void dti_shade(const uint n, const uint n_coef, __global const int *labels,
+                        __global const float *coef, __global const float *colour,
+                        __global const float *proj, __global const float *direct,
+                        __global float *indirect, __global float *beauty)
+{
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const int c = labels[i];
+    float3 s = (float3)(0.0f);
+    if (c >= 0) {
+        __global const float *p = proj + (size_t)c * (n_coef + 1) * 3;
+        s = vload3(0, p);
+        for (uint k = 0; k < n_coef; ++k)
+            s += coef[(size_t)i * n_coef + k] * vload3(1 + k, p);
+        s *= vload3(i, colour);
+    }
+    vstore3(s, i, indirect);
+    vstore3(s + vload3(i, direct), i, beauty);
+}

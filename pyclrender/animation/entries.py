@@ -1,0 +1,330 @@
+"""Tensor entries, direct light and the run-time shading of ``kernels/dti.cl``, and their numpy
+references (numpy + Embree for the rays).
+
+A :class:`FrameBuffers` holds one frame on the device: its BVH, view samples and gathers. Entries
+come back as G (float32, the exact geometric factor) and V (uint8 visibility); T = G V.
+Batches are sized from the device's allocation limit, so the full tensor is never formed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import pyopencl as cl
+
+from ..accel.bvh import triangle_soup
+from ..accel.device_bvh import DeviceBVH
+from ..core.brdf import brdf_eval_numpy
+from ..core.frame import frame_numpy, to_local_numpy
+from ..device import Runtime
+from ..integrators.device_scene import RAY_EPS
+from .lights import light_table
+
+# Entries a launch computes at most (bounded below by the device's allocation limit too).
+MAX_BATCH = 1 << 24
+
+
+def pack_views(views: np.ndarray) -> tuple:
+    """VIEW_DTYPE records -> (float32 (P, 12), int32 materials (P,)) as the kernels read them."""
+    flat = np.concatenate([views["position"], views["normal"], views["geo_normal"], views["wo"]],
+                          axis=1).astype(np.float32)
+    return np.ascontiguousarray(flat), np.ascontiguousarray(views["material"], np.int32)
+
+
+def pack_gathers(g: dict) -> np.ndarray:
+    out = np.zeros((len(g["position"]), 8), np.float32)
+    out[:, :3], out[:, 3:6], out[:, 6] = g["position"], g["normal"], g["weight"]
+    return out
+
+
+def row_colour(materials, views: np.ndarray) -> np.ndarray:
+    """The rgb factor of each view sample's BRDF, (kd + ks) / mean(kd + ks): the kernels carry
+    the mean over rgb, so T's colour is exact when kd and ks have one chroma (Lambert: always)."""
+    kd = np.array([m.diffuse for m in materials] + [(0, 0, 0)], np.float64)
+    ks = np.array([m.specular for m in materials] + [(0, 0, 0)], np.float64)
+    c = kd + ks
+    mean = c.mean(axis=1, keepdims=True)
+    c = np.divide(c, mean, out=np.zeros_like(c), where=mean > 0)
+    return c[views["material"]].astype(np.float32)   # material -1 takes the zero row
+
+
+def default_r2_min(gathers: dict) -> float:
+    """The 1/r^2 clamp: r^2 >= the mean area a gather stands for (its spacing squared)."""
+    return float(np.mean(gathers["weight"]))
+
+
+class FrameBuffers:
+    """One frame on the device: BVH, view samples, gathers, material table."""
+
+    def __init__(self, rt: Runtime, frame_scene, views: np.ndarray, gathers: dict,
+                 r2_min: Optional[float] = None):
+        mf = cl.mem_flags
+        ro = mf.READ_ONLY | mf.COPY_HOST_PTR
+        self.rt = rt
+        self.scene = frame_scene
+        self.bvh = DeviceBVH.from_triangles(rt, triangle_soup(frame_scene.vertices,
+                                                              frame_scene.triangles))
+        self.views, self.gathers = views, gathers
+        vflat, vmat = pack_views(views)
+        self.n_views, self.n_gathers = len(views), len(gathers["position"])
+        self.vflat, self.vmat, self.gflat = vflat, vmat, pack_gathers(gathers)
+        self.d_view = cl.Buffer(rt.ctx, ro, hostbuf=vflat)
+        self.d_vmat = cl.Buffer(rt.ctx, ro, hostbuf=vmat)
+        self.d_gath = cl.Buffer(rt.ctx, ro, hostbuf=self.gflat)
+        self.d_mat = cl.Buffer(rt.ctx, ro, hostbuf=frame_scene.material_records())
+        self.gather_mat = (None if "material" not in gathers
+                           else np.ascontiguousarray(gathers["material"], np.int32))
+        self.r2_min = float(default_r2_min(gathers) if r2_min is None else r2_min)
+
+    def _batch(self, per_item: int) -> int:
+        limit = int(self.rt.device.max_mem_alloc_size) // 4 // max(per_item, 1)
+        return max(1, min(MAX_BATCH, limit))
+
+    def rows(self, rows: np.ndarray, trace: bool = True) -> tuple:
+        """Full rows: (G (len(rows), N) float32, V uint8 or None)."""
+        rows = np.ascontiguousarray(rows, np.int32)
+        n, N = len(rows), self.n_gathers
+        G = np.zeros((n, N), np.float32)
+        V = np.zeros((n, N), np.uint8) if trace else None
+        if n == 0:
+            return G, V
+        knl = self.rt.kernel("dti.cl", "dti_rows")
+        step = max(1, self._batch(1) // N)
+        mf = cl.mem_flags
+        q = self.rt.queue
+        for s in range(0, n, step):
+            part = rows[s:s + step]
+            m = len(part) * N
+            d_rows = cl.Buffer(self.rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=part)
+            d_g = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, 4 * m)
+            d_v = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, max(m, 4))
+            knl(q, (m,), None, np.uint32(len(part)), np.uint32(N), d_rows, self.d_view,
+                self.d_vmat, self.d_gath, self.d_mat, self.bvh.nodes, self.bvh.verts,
+                np.float32(self.r2_min), np.float32(RAY_EPS), np.int32(trace), d_g, d_v)
+            cl.enqueue_copy(q, G[s:s + len(part)], d_g)
+            if trace:
+                cl.enqueue_copy(q, V[s:s + len(part)], d_v)
+        return G, V
+
+    def pairs(self, rows: np.ndarray, cols: np.ndarray) -> tuple:
+        """Scattered entries: (G (n,) float32, V (n,) uint8)."""
+        rows = np.ascontiguousarray(rows, np.int32)
+        cols = np.ascontiguousarray(cols, np.int32)
+        n = len(rows)
+        G, V = np.zeros(n, np.float32), np.zeros(n, np.uint8)
+        if n == 0:
+            return G, V
+        knl = self.rt.kernel("dti.cl", "dti_pairs")
+        step = self._batch(4)
+        mf = cl.mem_flags
+        ro = mf.READ_ONLY | mf.COPY_HOST_PTR
+        q = self.rt.queue
+        for s in range(0, n, step):
+            sl = slice(s, min(n, s + step))
+            m = sl.stop - sl.start
+            d_r = cl.Buffer(self.rt.ctx, ro, hostbuf=rows[sl])
+            d_c = cl.Buffer(self.rt.ctx, ro, hostbuf=cols[sl])
+            d_g = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, 4 * m)
+            d_v = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, max(m, 4))
+            knl(q, (m,), None, np.uint32(m), d_r, d_c, self.d_view, self.d_vmat, self.d_gath,
+                self.d_mat, self.bvh.nodes, self.bvh.verts, np.float32(self.r2_min),
+                np.float32(RAY_EPS), d_g, d_v)
+            cl.enqueue_copy(q, G[sl], d_g)
+            cl.enqueue_copy(q, V[sl], d_v)
+        return G, V
+
+    def direct(self, lights, t: float, at: str) -> np.ndarray:
+        """Direct light (rgb, float32) at the view samples (``at="view"``: reflected to the eye)
+        or the gathers (``at="gather"``: diffuse radiance leaving them)."""
+        mf = cl.mem_flags
+        ro = mf.READ_ONLY | mf.COPY_HOST_PTR
+        table = light_table(lights, t)
+        if at == "view":
+            n, pts, stride, mat, diffuse = self.n_views, self.d_view, 12, self.d_vmat, 0
+        elif at == "gather":
+            if self.gather_mat is None:
+                raise ValueError("gathers were given without their materials ('material')")
+            n, pts, stride, diffuse = self.n_gathers, self.d_gath, 8, 1
+            mat = cl.Buffer(self.rt.ctx, ro, hostbuf=self.gather_mat)
+        else:
+            raise ValueError(f"at must be 'view' or 'gather', got {at!r}")
+        out = np.zeros((n, 3), np.float32)
+        d_l = cl.Buffer(self.rt.ctx, ro, hostbuf=table)
+        d_out = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, out.nbytes)
+        knl = self.rt.kernel("dti.cl", "dti_direct")
+        knl(self.rt.queue, (n,), None, np.uint32(n), pts, np.int32(stride), mat, np.int32(diffuse),
+            self.d_mat, d_l, np.int32(len(lights)), self.bvh.nodes, self.bvh.verts,
+            np.float32(RAY_EPS), d_out)
+        cl.enqueue_copy(self.rt.queue, out, d_out)
+        return out
+
+
+# ---------------------------------------------------------------- numpy + Embree references
+
+def _rays(vflat, gflat, rows, cols, eps=RAY_EPS):
+    x, ng = vflat[rows, 0:3].astype(np.float64), vflat[rows, 6:9].astype(np.float64)
+    y = gflat[cols, 0:3].astype(np.float64)
+    w = y - x
+    r = np.linalg.norm(w, axis=1)
+    w = w / np.maximum(r, 1e-300)[:, None]
+    scale = eps * (1 + np.abs(x).max(axis=1))
+    o = x + np.where(np.einsum("ij,ij->i", w, ng) >= 0, scale, -scale)[:, None] * ng
+    scale_j = eps * (1 + np.abs(y).max(axis=1))
+    tmax = np.linalg.norm(y - o, axis=1) * (1 - 1e-4) - scale_j
+    return o, w, tmax
+
+
+def geometry_numpy(materials_table, vflat, vmat, gflat, rows, cols, r2_min: float) -> np.ndarray:
+    """G of the pairs (rows[k], cols[k]) in float64 (dti_geometry's reference)."""
+    rows, cols = np.asarray(rows), np.asarray(cols)
+    x = vflat[rows, 0:3].astype(np.float64)
+    ns, ng, wo = (vflat[rows, a:a + 3].astype(np.float64) for a in (3, 6, 9))
+    y, nj = gflat[cols, 0:3].astype(np.float64), gflat[cols, 3:6].astype(np.float64)
+    w = y - x
+    r2 = np.einsum("ij,ij->i", w, w)
+    w = w / np.sqrt(np.maximum(r2, 1e-300))[:, None]
+    ci, cj = np.einsum("ij,ij->i", ns, w), -np.einsum("ij,ij->i", nj, w)
+    m = vmat[rows]
+    ok = (m >= 0) & (r2 > 0) & (ci > 0) & (cj > 0) & (np.einsum("ij,ij->i", ng, w) > 0)
+    out = np.zeros(len(rows))
+    if not ok.any():
+        return out
+    basis = frame_numpy(ns[ok] / np.linalg.norm(ns[ok], axis=1, keepdims=True))
+    wi_l = to_local_numpy(basis, w[ok])
+    wo_l = to_local_numpy(basis, wo[ok] / np.linalg.norm(wo[ok], axis=1, keepdims=True))
+    fr = brdf_eval_numpy(materials_table, m[ok], wi_l / np.linalg.norm(wi_l, axis=1)[:, None],
+                         wo_l / np.linalg.norm(wo_l, axis=1)[:, None]).mean(axis=1)
+    out[ok] = fr * ci[ok] * cj[ok] / np.maximum(r2[ok], r2_min) * gflat[cols[ok], 6]
+    return out
+
+
+EMBREE_TMIN = 1e-4
+
+
+def visibility_embree(tris: np.ndarray, vflat, gflat, rows, cols) -> np.ndarray:
+    """V of the pairs by Embree on the same shadow rays (1 = unoccluded); 0 where tmax <= 0.
+
+    Embree (through embreex, tnear fixed at 0) reports hits at t = 0 for origins this close to a
+    surface, so its rays start ``EMBREE_TMIN`` further along (our kernel needs no such margin)."""
+    from ..accel.embree import EmbreeBackend
+
+    o, w, tmax = _rays(vflat, gflat, np.asarray(rows), np.asarray(cols))
+    vis = np.zeros(len(o), np.uint8)
+    ok = tmax > 0
+    if ok.any():
+        vis[ok] = ~EmbreeBackend(tris).any_hit(o[ok].astype(np.float32), w[ok].astype(np.float32),
+                                               EMBREE_TMIN, tmax[ok].astype(np.float32))
+    return vis
+
+
+@dataclass
+class ShadeInputs:
+    """What :func:`shade_numpy` needs for one frame."""
+
+    labels: np.ndarray      # (P,) cluster of each view sample, -1 for none
+    coef: np.ndarray        # (P, K)
+    colour: np.ndarray      # (P, 3)
+    basis: np.ndarray       # (C, K + 1, N): mean first
+    radiance: np.ndarray    # (N, 3) gathers' outgoing radiance
+    direct: np.ndarray      # (P, 3)
+
+
+def shade_numpy(s: ShadeInputs) -> tuple:
+    """(indirect, beauty) (P, 3) float64: the reference of dti_project + dti_shade."""
+    proj = np.einsum("ckj,jr->ckr", s.basis.astype(np.float64), s.radiance.astype(np.float64))
+    ok = s.labels >= 0
+    ind = np.zeros((len(s.labels), 3))
+    p = proj[s.labels[ok]]
+    ind[ok] = (p[:, 0] + np.einsum("ik,ikr->ir", s.coef[ok].astype(np.float64), p[:, 1:])) \
+        * s.colour[ok]
+    return ind, ind + s.direct
+
+
+def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
+    """(indirect, beauty) (P, 3) float32 by dti_project and dti_shade (one-off buffers; the
+    run-time session keeps its buffers on the device instead)."""
+    mf = cl.mem_flags
+    ro = mf.READ_ONLY | mf.COPY_HOST_PTR
+    C, K1, N = s.basis.shape
+    P = len(s.labels)
+    buf = lambda a, dt: cl.Buffer(rt.ctx, ro, hostbuf=np.ascontiguousarray(a, dt))  # noqa: E731
+    d_basis, d_rad = buf(s.basis, np.float32), buf(s.radiance, np.float32)
+    d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * C * K1)
+    rt.kernel("dti.cl", "dti_project")(rt.queue, (C * K1,), None, np.uint32(C), np.uint32(K1),
+                                       np.uint32(N), d_basis, d_rad, d_proj)
+    ind, beauty = np.zeros((P, 3), np.float32), np.zeros((P, 3), np.float32)
+    d_ind = cl.Buffer(rt.ctx, mf.WRITE_ONLY, ind.nbytes)
+    d_b = cl.Buffer(rt.ctx, mf.WRITE_ONLY, beauty.nbytes)
+    coef = s.coef if s.coef.size else np.zeros((P, 1), np.float32)
+    rt.kernel("dti.cl", "dti_shade")(rt.queue, (P,), None, np.uint32(P), np.uint32(K1 - 1),
+                                     buf(s.labels, np.int32), buf(coef, np.float32),
+                                     buf(s.colour, np.float32), d_proj, buf(s.direct, np.float32),
+                                     d_ind, d_b)
+    cl.enqueue_copy(rt.queue, ind, d_ind)
+    cl.enqueue_copy(rt.queue, beauty, d_b)
+    return ind, beauty
+
+
+def direct_numpy(lights, t: float, materials_table, pts: np.ndarray, ns, ng, wo, mat,
+                 diffuse_only: bool, tris: np.ndarray) -> np.ndarray:
+    """Reference of dti_direct in float64, shadow rays by brute force (small scenes only)."""
+    from ..accel.rays import BruteForceBackend
+
+    table = material_table_numpy(materials_table)
+    pts, ns, ng, wo = (np.asarray(a, np.float64) for a in (pts, ns, ng, wo))
+    n = len(pts)
+    out = np.zeros((n, 3))
+    occl = BruteForceBackend(tris)
+    live = np.asarray(mat) >= 0
+    basis = frame_numpy(np.where(live[:, None], ns, [0, 0, 1.0]))
+    for light in lights:                      # a handful of lights: the loop is not per point
+        L = light.at(t).record()
+        k = int(L["kind"])
+        ns_ = int(L["samples"]) if k == 0 else 1
+        grid = (2 * (np.arange(ns_) + 0.5) / ns_ - 1)
+        su, sv = np.meshgrid(grid, grid, indexing="ij")
+        for a, b in zip(su.ravel(), sv.ravel()):
+            q = L["position"][:3].astype(np.float64)
+            e = np.tile(L["color"][:3].astype(np.float64), (n, 1))
+            if k == 0:
+                q = q + a * L["edge_u"][:3] + b * L["edge_v"][:3]
+            w = q - pts
+            r2 = np.einsum("ij,ij->i", w, w)
+            w = w / np.sqrt(np.maximum(r2, 1e-300))[:, None]
+            cos_p = np.einsum("ij,ij->i", ns, w)
+            ok = live & (r2 > 0) & (cos_p > 0) & (np.einsum("ij,ij->i", ng, w) > 0)
+            if k == 0:
+                cos_l = -w @ L["direction"][:3].astype(np.float64)
+                area = 4 * np.linalg.norm(L["edge_u"][:3]) * np.linalg.norm(L["edge_v"][:3])
+                ok &= cos_l > 0
+                e *= (np.maximum(cos_l, 0) * area / ns_ ** 2)[:, None]
+            elif k == 2:
+                c = -w @ L["direction"][:3].astype(np.float64)
+                cut, beam = np.arccos(L["cos_cutoff"]), np.arccos(L["cos_beam"])
+                tt = np.clip((cut - np.arccos(np.clip(c, -1, 1))) / (cut - beam), 0, 1)
+                fall = np.where(c <= L["cos_cutoff"], 0.0,
+                                np.where(c >= L["cos_beam"], 1.0, tt * tt * (3 - 2 * tt)))
+                e *= fall[:, None]
+            ok &= e.max(axis=1) > 0
+            if not ok.any():
+                continue
+            scale = RAY_EPS * (1 + np.abs(pts[ok]).max(axis=1))
+            o = pts[ok] + np.where(np.einsum("ij,ij->i", w[ok], ng[ok]) >= 0, scale,
+                                   -scale)[:, None] * ng[ok]
+            tmax = np.linalg.norm(q - o, axis=1) * (1 - 1e-5)
+            vis = ~occl.any_hit(o, w[ok], 0.0, tmax)
+            idx = np.flatnonzero(ok)
+            if diffuse_only:
+                fr = table["diffuse"][np.asarray(mat)[idx], :3] / np.pi
+            else:
+                fr = brdf_eval_numpy(table, np.asarray(mat)[idx],
+                                     to_local_numpy(basis[idx], w[idx]),
+                                     to_local_numpy(basis[idx], wo[idx]))
+            out[idx] += vis[:, None] * fr * e[idx] * (cos_p[idx] / r2[idx])[:, None]
+    return out
+
+
+def material_table_numpy(records) -> np.ndarray:
+    from ..core.material import material_table
+    return material_table(records)
