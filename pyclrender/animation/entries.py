@@ -75,6 +75,8 @@ class FrameBuffers:
         self.d_mat = cl.Buffer(rt.ctx, ro, hostbuf=frame_scene.material_records())
         self.gather_mat = (None if "material" not in gathers
                            else np.ascontiguousarray(gathers["material"], np.int32))
+        self.d_gmat = (None if self.gather_mat is None else
+                       cl.Buffer(rt.ctx, ro, hostbuf=self.gather_mat))
         self.r2_min = float(default_r2_min(gathers) if r2_min is None else r2_min)
 
     def _batch(self, per_item: int) -> int:
@@ -137,6 +139,13 @@ class FrameBuffers:
     def direct(self, lights, t: float, at: str) -> np.ndarray:
         """Direct light (rgb, float32) at the view samples (``at="view"``: reflected to the eye)
         or the gathers (``at="gather"``: diffuse radiance leaving them)."""
+        n = self.n_views if at == "view" else self.n_gathers
+        out = np.zeros((n, 3), np.float32)
+        cl.enqueue_copy(self.rt.queue, out, self.direct_device(lights, t, at))
+        return out
+
+    def direct_device(self, lights, t: float, at: str, out: Optional[cl.Buffer] = None):
+        """:meth:`direct` left on the device: the (n, 3) float32 buffer ``out`` (made if None)."""
         mf = cl.mem_flags
         ro = mf.READ_ONLY | mf.COPY_HOST_PTR
         table = light_table(lights, t)
@@ -146,18 +155,16 @@ class FrameBuffers:
             if self.gather_mat is None:
                 raise ValueError("gathers were given without their materials ('material')")
             n, pts, stride, diffuse = self.n_gathers, self.d_gath, 8, 1
-            mat = cl.Buffer(self.rt.ctx, ro, hostbuf=self.gather_mat)
+            mat = self.d_gmat
         else:
             raise ValueError(f"at must be 'view' or 'gather', got {at!r}")
-        out = np.zeros((n, 3), np.float32)
         d_l = cl.Buffer(self.rt.ctx, ro, hostbuf=table)
-        d_out = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, out.nbytes)
+        d_out = out if out is not None else cl.Buffer(self.rt.ctx, mf.READ_WRITE, 12 * n)
         knl = self.rt.kernel("dti.cl", "dti_direct")
         knl(self.rt.queue, (n,), None, np.uint32(n), pts, np.int32(stride), mat, np.int32(diffuse),
             self.d_mat, d_l, np.int32(len(lights)), self.bvh.nodes, self.bvh.verts,
             np.float32(RAY_EPS), d_out)
-        cl.enqueue_copy(self.rt.queue, out, d_out)
-        return out
+        return d_out
 
 
 # ---------------------------------------------------------------- numpy + Embree references

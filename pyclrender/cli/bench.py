@@ -78,6 +78,8 @@ def register(sub, add_device_option) -> None:
     e.add_argument("--json", action="store_true")
     e.set_defaults(run=run_relight)
 
+    _register_dti(bsub, add_device_option)
+
     c = bsub.add_parser("lpca", help="SortCluster-LPCA vs brute force, and seeding")
     add_device_option(c)
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
@@ -99,6 +101,55 @@ def register(sub, add_device_option) -> None:
     c.add_argument("--out", metavar="DIR", help="write DIR/lpca.csv and DIR/seeding.csv")
     c.add_argument("--json", action="store_true")
     c.set_defaults(run=run_lpca)
+
+
+def _register_dti(bsub, add_device_option) -> None:
+    t = bsub.add_parser("dti", help="animation relighting: adaptive precompute at several "
+                                    "explored fractions against the dense tensor and the path "
+                                    "tracer (DIR/dti.csv, DIR/dti.png)")
+    add_device_option(t)
+    t.add_argument("scene", nargs="?", default="cornell-animated",
+                   help="an animated scene (default cornell-animated)")
+    t.add_argument("--quick", action="store_true",
+                   help="64x36, 512 gathers, 8 frames, explore 1/3/10%% (minutes on 2 cores)")
+    t.add_argument("--width", type=int)
+    t.add_argument("--height", type=int)
+    t.add_argument("--gathers", type=int)
+    t.add_argument("--frames", metavar="A:B[:STEP]")
+    t.add_argument("--explore", metavar="F,F,...", help="explored fractions to run")
+    t.add_argument("--out", metavar="DIR", default="bench-dti",
+                   help="write DIR/dti.csv, DIR/dti.png; precomputes cached in DIR/cache")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(run=run_dti)
+
+
+def run_dti(args) -> int:
+    from ..benchmarks.dti import COLUMNS, bench_dti
+    from . import UsageError
+
+    over = {k: getattr(args, k) for k in ("width", "height", "gathers", "frames")
+            if getattr(args, k) is not None}
+    for k in ("width", "height", "gathers"):
+        if k in over and over[k] < 1:
+            raise UsageError(f"--{k} must be >= 1, got {over[k]}")
+    if args.explore:
+        try:
+            over["explore"] = [float(x) for x in args.explore.split(",")]
+        except ValueError:
+            raise UsageError(f"--explore {args.explore!r}: expected fractions F,F,...") from None
+        if not all(0 < x <= 1 for x in over["explore"]):
+            raise UsageError(f"--explore {args.explore!r}: fractions must be in (0, 1]")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rt = get_runtime(args.device)
+    try:
+        rows = bench_dti(rt, args.scene, out, quick=args.quick, overrides=over,
+                         log=(lambda m: None) if args.json else print)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        rt.close()
+    return _report(rows, COLUMNS, args, "dti", "animation relighting (DTI)")
 
 
 def shared_data(*parts: str):

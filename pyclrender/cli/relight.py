@@ -17,11 +17,20 @@ from ..device import get_runtime
 
 def register(sub, add_device_option) -> None:
     p = sub.add_parser("relight", help="relight a NAME.prt or NAME.cpca folder under an "
-                                       "environment (EXR+PNG)")
-    p.add_argument("prt", help="a NAME.prt folder made by `pyclrender precompute`, or a NAME.cpca "
-                               "folder made by `pyclrender compress`")
-    p.add_argument("--env", required=True,
-                   help="lat-long environment map (.exr, .hdr) or constant:R,G,B")
+                                       "environment (EXR+PNG), or a NAME.dti animation under "
+                                       "lights (EXR+PNG a frame)")
+    p.add_argument("prt", help="a NAME.prt folder made by `pyclrender precompute`, a NAME.cpca "
+                               "folder made by `pyclrender compress`, or a NAME.dti folder made "
+                               "by `pyclrender precompute-animation`")
+    p.add_argument("--env",
+                   help="lat-long environment map (.exr, .hdr) or constant:R,G,B (.prt, .cpca)")
+    p.add_argument("--light", action="append", metavar="KIND:key=value:...",
+                   help="NAME.dti: a run-time light (repeatable), e.g. point:pos=0,0.8,0:"
+                        "color=2,2,2 or spot:pos=..:dir=..:cone=40:color=.. or area:pos=..:"
+                        "dir=..:size=0.5,0.5:color=.. (docs/scene-format.md)")
+    p.add_argument("--lights", action="append", metavar="FILE.toml",
+                   help="NAME.dti: [[light]] tables, with keyframes if wanted (repeatable)")
+    p.add_argument("--frames", metavar="A:B", help="NAME.dti: frames A..B inclusive (default all)")
     p.add_argument("--rotate", type=float, default=0.0,
                    help="turn the environment about +y (up) by DEG degrees")
     p.add_argument("--camera", help="eye_x,eye_y,eye_z:target_x,target_y,target_z "
@@ -32,7 +41,8 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--height", type=int, default=512)
     p.add_argument("--mesh", help="refuse unless the transfer was computed for this mesh file")
     p.add_argument("--exposure", type=float, default=0.0, help="PNG preview exposure in stops")
-    p.add_argument("-o", "--output", default="relit.exr", help="output EXR (PNG beside it)")
+    p.add_argument("-o", "--output", help="output EXR, PNG beside it (default relit.exr); for a "
+                                          "NAME.dti, a folder of frames (default relit/)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_device_option(p)
     p.set_defaults(run=run)
@@ -60,7 +70,14 @@ def run(args) -> int:
     from ..scene.errors import SceneError
     from . import UsageError
 
-    out = Path(args.output)
+    if Path(args.prt).suffix == ".dti":
+        from .animation import run_relight
+        return run_relight(args)
+    if args.env is None:
+        raise UsageError(f"{args.prt}: --env is required to relight PRT transfer")
+    if args.light or args.lights or args.frames:
+        raise UsageError(f"{args.prt}: --light, --lights and --frames are for a NAME.dti")
+    out = Path(args.output or "relit.exr")
     if out.suffix.lower() != ".exr":
         raise UsageError(f"-o {args.output}: the output must be an .exr file")
     for name in ("width", "height"):

@@ -1,0 +1,522 @@
+"""The adaptive precompute of the direct-to-indirect transfer over an animation (the thesis's three
+steps), into a resumable ``NAME.dti`` folder.
+
+1. **Explore**: full rows (every gather) for a sparse, adaptive set of view samples over all frames:
+   one systematic sample along (frame, Morton order of pixels) with density proportional to a score
+   that is higher at depth, normal and object discontinuities, on and around moving objects, and
+   on keyframes.
+2. **Subspaces**: :class:`pyclrender.compression.LPCA` on the explored rows of the visibility
+   V = T / G (G, the exact geometric factor, is cheap for every entry; only V costs rays, and V is
+   far smoother than T, whose near-field 1/r^2 spikes a subspace fits poorly).
+3. **Reconstruct**: every other row starts from an inverse-distance interpolation of its 4 nearest
+   explored rows in (position, normal, frame), takes the cluster of the nearest, and is corrected
+   in that cluster's subspace from a few leverage-chosen entries (:mod:`.reconstruct`); held-out
+   entries check it, and rows whose check fails are computed in full.
+
+For the run time, T = G V of every row is compressed again per cluster (principal subspaces of
+the explored rows' T: one LPCA subspace update with the labels fixed), so a relit frame is a
+projection of the gathers' light once per cluster and a short dot product per view sample.
+Work is done in independent blocks (one frame, a block of rows), the unit a scale-out can farm
+out; everything is seeded, so a resumed run is bit-identical.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from ..compression import LPCA
+from ..compression.pca import fit_subspaces
+from ..device import Runtime
+from .entries import FrameBuffers, row_colour
+from .reconstruct import fit_rows, heldout_error, leverage, sampling_probability, systematic
+from .samples import Gathers, _spread_bits, gather_frame, gather_samples, view_samples
+from .storage import DTIStore, check_space
+
+BLOCK_ROWS = 256          # rows reconstructed together (bounds the (B, K, N) temporaries)
+
+
+@dataclass
+class Settings:
+    """What the user chooses; :func:`derived` turns the quality parameter into the rest."""
+
+    frames: list
+    width: int
+    height: int
+    gathers: int = 1024
+    explore: float = 0.02          # fraction of view samples (over all frames) explored in full
+    target_error: float = 0.3      # held-out G-weighted rms visibility error that sends a row
+    seed: int = 0                  # to full exploration
+    keep_rows: bool = False        # also store reconstructed T rows (small scenes, tests)
+    tuning: dict = field(default_factory=dict)   # overrides of derived() (experiments, tests)
+
+    def check(self) -> None:
+        if not self.frames:
+            raise ValueError("no frames to precompute")
+        if not 0 < self.explore <= 1:
+            raise ValueError(f"explore must be in (0, 1], got {self.explore}")
+        if not self.target_error > 0:
+            raise ValueError(f"target_error must be > 0, got {self.target_error}")
+        if self.gathers < 16:
+            raise ValueError(f"gathers must be >= 16, got {self.gathers}")
+
+
+def derived(settings: Settings, n_explored: int) -> dict:
+    """Subspace sizes and entry counts that follow from the quality parameter."""
+    k = int(min(8, max(1, settings.gathers // 64)))
+    clusters = int(min(64, max(1, n_explored // (8 * (k + 1)))))
+    n_rows = settings.width * settings.height * len(settings.frames)
+    fit_rows = int(min(n_rows, 12000))
+    return {"v_components": k, "clusters": clusters, "entries_per_row": 3 * k,
+            "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(16, 2 * k)),
+            "t_clusters": int(min(128, max(1, fit_rows // 100))), "fit_rows": fit_rows,
+            "neighbours": 4, "leverage_mix": 0.5, **settings.tuning}
+
+
+def _morton2(w: int, h: int) -> np.ndarray:
+    y, x = np.divmod(np.arange(w * h), w)
+    return (_spread_bits(x) | (_spread_bits(y) << 1)).astype(np.int64)
+
+
+def explore_scores(views: np.ndarray, width: int, height: int, moving: set) -> np.ndarray:
+    """Per pixel: 0 where nothing is seen, else 1 + 3 (near a discontinuity) + 2 (on or near a
+    moving object)."""
+    from scipy.ndimage import binary_dilation
+
+    valid = (views["material"] >= 0).reshape(height, width)
+    shape = views["shape"].reshape(height, width)
+    n = views["normal"].reshape(height, width, 3)
+    d = views["depth"].reshape(height, width)
+    edge = np.zeros((height, width), bool)
+    for axis in (0, 1):
+        sl_a = [slice(None)] * 2
+        sl_b = [slice(None)] * 2
+        sl_a[axis], sl_b[axis] = slice(1, None), slice(None, -1)
+        a, b = tuple(sl_a), tuple(sl_b)
+        jump = (shape[a] != shape[b]) | (np.einsum("ijk,ijk->ij", n[a], n[b]) < 0.95) | \
+            (np.abs(d[a] - d[b]) > 0.03 * np.maximum(d[a], d[b]))
+        edge[a] |= jump
+        edge[b] |= jump
+    edge = binary_dilation(edge, iterations=1)
+    mov = np.isin(shape, list(moving)) if moving else np.zeros_like(valid)
+    mov = binary_dilation(mov, iterations=3)
+    return (valid * (1.0 + 3.0 * edge + 2.0 * mov)).ravel()
+
+
+def choose_explored(scores: np.ndarray, budget: int, offset: float) -> np.ndarray:
+    """Systematic sample of ``budget`` distinct indices with probability ~ scores (all of them
+    when the budget covers every positive score)."""
+    live = np.flatnonzero(scores > 0)
+    if budget >= len(live):
+        return live
+    cdf = np.cumsum(scores[live])
+    u = (np.arange(budget) + offset) / budget * cdf[-1]
+    pick = np.unique(np.searchsorted(cdf, u, side="right").clip(0, len(live) - 1))
+    return live[pick]
+
+
+def row_features(views: np.ndarray, t: float, diag: float, pixel: float) -> np.ndarray:
+    """(P, 7) features of view samples for nearest-explored-row lookups: position / diag,
+    0.1 normal, and the frame scaled so one frame weighs as much as two pixels."""
+    return np.concatenate([views["position"] / diag, 0.1 * views["normal"],
+                           np.full((len(views), 1), 2.0 * pixel * t)], axis=1)
+
+
+@dataclass
+class Stats:
+    rays: int = 0
+    dense_rays: int = 0
+    explored_rows: int = 0
+    reconstructed_rows: int = 0
+    fallback_rows: int = 0
+    seconds: dict = field(default_factory=dict)
+
+
+def _tick(stats: Stats, stage: str, t0: float) -> float:
+    now = time.perf_counter()
+    stats.seconds[stage] = stats.seconds.get(stage, 0.0) + now - t0
+    return now
+
+
+def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clusters: int) -> tuple:
+    """(disk, memory) bytes the precompute will need, roughly."""
+    P, N, F = settings.width * settings.height, settings.gathers, len(settings.frames)
+    per_frame = P * (52 + 4 + 4 * t_components + 12) + (P * N * 4 if settings.keep_rows else 0)
+    disk = F * per_frame + n_explored * (N // 8 + 8) + clusters * (t_components + 10) * N * 4
+    memory = n_explored * N * 9 + BLOCK_ROWS * N * 4 * (t_components + 24) + P * N * 0
+    return int(disk * 1.2), int(memory * 1.5)
+
+
+def precompute_animation(rt: Runtime, scene, out, settings: Settings,
+                         progress: Optional[Callable[[str, float], None]] = None,
+                         source: str = "") -> DTIStore:
+    """Run (or resume) the precompute of ``scene`` (animated, at ``settings`` resolution) into
+    ``out`` (a NAME.dti folder). ``progress(stage, fraction)`` is called as work completes."""
+    from scipy.spatial import cKDTree
+
+    settings.check()
+    scene = scene.with_resolution(settings.width, settings.height)
+    anim = scene.animation
+    for t in settings.frames:
+        if anim is None:
+            if t != 0:
+                raise ValueError(f"scene {scene.name!r} is not animated: only frame 0 exists")
+        else:
+            anim.check_frame(t)
+    params = {**asdict(settings), "scene": scene.name, "source": source}
+    say = progress or (lambda stage, frac: None)
+    store = DTIStore.create_or_resume(out, params)
+    stats = Stats(**store.meta.get("stats", {})) if store.meta.get("stats") else Stats()
+    F, P, N = len(settings.frames), settings.width * settings.height, settings.gathers
+    t0 = time.perf_counter()
+
+    # ---- samples
+    if not store.done("gathers"):
+        g = gather_samples(scene, N, settings.seed)
+        store.save_npz("gathers.npz", tri=g.tri, bary=g.bary, weight=g.weight, key=g.key)
+        store.mark("gathers")
+    gz = store.load_npz("gathers.npz")
+    gathers = Gathers(gz["tri"], gz["bary"], gz["weight"], gz["key"])
+    frames = {t: scene.at_frame(t) for t in settings.frames}
+    for i, t in enumerate(settings.frames):
+        if not store.has(f"views_{t:05d}.npy"):
+            store.save(f"views_{t:05d}.npy", view_samples(rt, frames[t]))
+        say("view samples", (i + 1) / F)
+    views = {t: store.load(f"views_{t:05d}.npy") for t in settings.frames}
+    t0 = _tick(stats, "samples", t0)
+
+    lo, hi = scene.bounds()
+    diag = float(np.linalg.norm(np.asarray(hi, np.float64) - lo))
+    cam = scene.camera
+    pixel = 2 * math.tan(math.radians(cam.fov) / 2) * float(
+        np.linalg.norm(np.subtract(cam.eye, cam.target))) / cam.height / diag
+
+    # ---- 1. explore
+    moving = set()
+    if anim is not None:
+        moving = {i for i, s in enumerate(scene.shapes) if s.name in anim.shapes}
+    key_step = max(1, F // 4)
+    if not store.done("explore_plan"):
+        order = np.argsort(_morton2(settings.width, settings.height), kind="stable")
+        scores = []
+        for i, t in enumerate(settings.frames):
+            s = explore_scores(views[t], settings.width, settings.height, moving)
+            if i % key_step == 0 or i == F - 1:
+                s = 2.0 * s                                   # keyframes
+            scores.append(s[order])
+        scores = np.concatenate(scores)
+        n_valid = int(np.count_nonzero(scores))
+        budget = int(math.ceil(settings.explore * n_valid))
+        budget = max(budget, min(n_valid, 16 * F))
+        offset = float(np.random.default_rng([settings.seed, 17]).uniform())
+        picked = choose_explored(scores, budget, offset)
+        frame_of, pix = np.divmod(picked, P)
+        for i, t in enumerate(settings.frames):
+            store.save(f"plan_{t:05d}.npy", np.sort(order[pix[frame_of == i]]).astype(np.int32))
+        store.meta["n_valid_rows"] = n_valid
+        store.mark("explore_plan")
+    plan = {t: store.load(f"plan_{t:05d}.npy") for t in settings.frames}
+    n_explored = int(sum(len(p) for p in plan.values()))
+    d = derived(settings, n_explored)
+    disk, memory = estimate_bytes(settings, n_explored, d["t_components"], d["clusters"])
+    check_space(store.path, disk, memory)
+    store.meta["derived"] = d
+    store.flush()
+
+    buffers = {}
+
+    def fb(t):                  # one frame on the device, made when first needed
+        if t not in buffers:
+            buffers.clear()
+            buffers[t] = FrameBuffers(rt, frames[t], views[t],
+                                      {**gather_frame(frames[t], scene, gathers)})
+        return buffers[t]
+
+    for i, t in enumerate(settings.frames):
+        name = f"explored_{t:05d}.npz"
+        if not store.has(name):
+            G, V = fb(t).rows(plan[t])
+            store.save_npz(name, rows=plan[t], V=np.packbits(V.astype(bool), axis=1),
+                           rays=np.int64(np.count_nonzero(G > 0)))
+        say("explore", (i + 1) / F)
+    explored_V, explored_feat, explored_rays = [], [], 0
+    for t in settings.frames:
+        z = store.load_npz(f"explored_{t:05d}.npz")
+        explored_V.append(np.unpackbits(z["V"], axis=1, count=N))
+        explored_feat.append(row_features(views[t][z["rows"]], t, diag, pixel))
+        explored_rays += int(z["rays"])
+    explored_V = np.concatenate(explored_V)
+    explored_feat = np.concatenate(explored_feat)
+    t0 = _tick(stats, "explore", t0)
+
+    # ---- 2. subspaces of V
+    if not store.done("vmodel"):
+        k, C = d["v_components"], d["clusters"]
+        rng = np.random.default_rng([settings.seed, 23])
+        fit_rows_idx = np.sort(rng.permutation(n_explored)[:min(n_explored, 6000)])
+        X = explored_V[fit_rows_idx].astype(np.float64)
+        model = LPCA(n_clusters=min(C, len(X)), n_components=min(k, N - 1), max_iter=20,
+                     random_state=settings.seed).fit(X)
+        labels = model.predict(explored_V.astype(np.float64))
+        store.save_npz("vmodel.npz", means=model.means_.astype(np.float32),
+                       components=model.components_.astype(np.float32),
+                       labels=labels.astype(np.int32))
+        store.mark("vmodel", {"lpca_iterations": int(model.n_iter_),
+                              "objective": model.objective_["phi_var"]})
+        say("subspaces", 1.0)
+    vm = store.load_npz("vmodel.npz")
+    v_labels, v_comps = vm["labels"], vm["components"].astype(np.float64)
+    lev = leverage(v_comps)
+    C = len(v_comps)
+    t0 = _tick(stats, "subspaces", t0)
+
+    # ---- 3. reconstruct every other row (pass 1: traces the entries it needs and stores them)
+    tree = cKDTree(explored_feat)
+    ctx = _Context(views=views, plan=plan, explored_V=explored_V, v_labels=v_labels,
+                   v_comps=v_comps, lev=lev, tree=tree, diag=diag, pixel=pixel, d=d,
+                   settings=settings, offsets=np.cumsum([0] + [len(plan[t]) for t in
+                                                            settings.frames]))
+    sample = _fit_sample(settings, views, d["fit_rows"])
+    kept = []
+    for i, t in enumerate(settings.frames):
+        if str(t) not in store.meta.get("frames", {}):    # else done before an interruption
+            traced, info, _ = _reconstruct_frame(fb(t), t, i, ctx, None, None)
+            store.save_npz(f"traced_{t:05d}.npz", **traced)
+            store.meta.setdefault("frames", {})[str(t)] = info
+            store.flush()
+        say("reconstruct", (i + 1) / F)
+    t0 = _tick(stats, "reconstruct", t0)
+
+    # ---- run-time compression: LPCA on a sample of reconstructed T rows (pass 2 replays the
+    # stored entries, no rays), then every row's cluster (the better of its two nearest sample
+    # rows' clusters) and coefficients
+    kt, Ct = d["t_components"], d["t_clusters"]
+    if not store.done("tmodel"):
+        rows_T, feats = [], []
+        for i, t in enumerate(settings.frames):
+            traced = store.load_npz(f"traced_{t:05d}.npz")
+            _, _, T = _reconstruct_frame(fb(t), t, i, ctx, traced, sample[t])
+            rows_T.append(T)
+            feats.append(row_features(views[t][sample[t]], t, diag, pixel))
+            say("run-time subspaces", 0.5 * (i + 1) / F)
+        X = np.concatenate(rows_T).astype(np.float64)
+        model = LPCA(n_clusters=min(Ct, len(X)), n_components=min(kt, N - 1), max_iter=15,
+                     random_state=settings.seed).fit(X)
+        store.save("tbasis.npy", np.concatenate([model.means_[:, None], model.components_],
+                                                axis=1).astype(np.float32))
+        store.save_npz("tmodel.npz", features=np.concatenate(feats).astype(np.float32),
+                       labels=model.labels_.astype(np.int32))
+        store.mark("tmodel", {"lpca_iterations": int(model.n_iter_),
+                              "objective": model.objective_["phi_var"], "rows": len(X)})
+        del X, rows_T
+    tbasis = store.load("tbasis.npy").astype(np.float64)
+    tm = store.load_npz("tmodel.npz")
+    ttree, t_labels = cKDTree(tm["features"]), tm["labels"]
+    for i, t in enumerate(settings.frames):
+        if not store.has(f"colour_{t:05d}.npy"):
+            traced = store.load_npz(f"traced_{t:05d}.npz")
+            valid = np.flatnonzero(views[t]["material"] >= 0)
+            _reconstruct_frame(fb(t), t, i, ctx, traced, valid, store=store,
+                               runtime=(tbasis, ttree, t_labels))
+            store.save(f"colour_{t:05d}.npy", row_colour(frames[t].materials, views[t]))
+        say("run-time compression", (i + 1) / F)
+    t0 = _tick(stats, "run-time compression", t0)
+
+    fr = store.meta["frames"]
+    C = len(tbasis)
+    stats.explored_rows = n_explored
+    stats.reconstructed_rows = sum(v["reconstructed"] for v in fr.values())
+    stats.fallback_rows = sum(v["fallback"] for v in fr.values())
+    stats.rays = explored_rays + sum(v["rays"] for v in fr.values())
+    stats.dense_rays = sum(v["dense_rays"] for v in fr.values())
+    total = F * P * N
+    store.meta["stats"] = asdict(stats)
+    store.meta["summary"] = {
+        "frames": F, "width": settings.width, "height": settings.height, "gathers": N,
+        "valid_rows": store.meta["n_valid_rows"],
+        "explored_fraction": n_explored / max(store.meta["n_valid_rows"], 1),
+        "computed_fraction": stats.rays / total,
+        "rays_over_dense": stats.rays / max(stats.dense_rays, 1),
+        "fallback_fraction": stats.fallback_rows / max(stats.reconstructed_rows, 1),
+        "clusters": C, "components": kt, "rays": stats.rays,
+        "precompute_s": sum(stats.seconds.values())}
+    store.meta["complete"] = True
+    store.flush()
+    store.meta["summary"]["storage_mb"] = store.size_bytes() / 2 ** 20
+    store.flush()
+    return store
+
+
+@dataclass
+class _Context:
+    views: dict
+    plan: dict
+    explored_V: np.ndarray
+    v_labels: np.ndarray
+    v_comps: np.ndarray
+    lev: np.ndarray
+    tree: object
+    diag: float
+    pixel: float
+    d: dict
+    settings: Settings
+    offsets: np.ndarray
+
+
+def _fit_sample(settings: Settings, views: dict, n: int) -> dict:
+    """Rows (per frame, sorted) the run-time LPCA is fitted on: a seeded uniform sample of the
+    valid view samples of all frames."""
+    valid = [np.flatnonzero(views[t]["material"] >= 0) for t in settings.frames]
+    total = sum(len(v) for v in valid)
+    rng = np.random.default_rng([settings.seed, 41])
+    pick = np.sort(rng.permutation(total)[:min(n, total)])
+    bounds = np.cumsum([0] + [len(v) for v in valid])
+    return {t: valid[i][pick[(pick >= bounds[i]) & (pick < bounds[i + 1])] - bounds[i]]
+            for i, t in enumerate(settings.frames)}
+
+
+def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional[dict],
+                       want: Optional[np.ndarray], store: Optional[DTIStore] = None,
+                       runtime=None) -> tuple:
+    """One frame's rows. Pass 1 (``traced`` None) traces what it needs and returns it (with the
+    frame's statistics); a replay (``traced`` given) rebuilds the same rows without rays and
+    returns the T rows of ``want`` (sorted row indices), or, with ``runtime``, writes the
+    frame's run-time labels and coefficients (and the T rows with keep_rows) to ``store``."""
+    settings, d = ctx.settings, ctx.d
+    views = ctx.views[t]
+    P, N = len(views), settings.gathers
+    s, h, nb = d["entries_per_row"], d["heldout_per_row"], d["neighbours"]
+    explored_rows = ctx.plan[t]
+    mine = slice(ctx.offsets[i], ctx.offsets[i + 1])
+    valid = views["material"] >= 0
+    is_explored = np.zeros(P, bool)
+    is_explored[explored_rows] = True
+    todo = np.flatnonzero(valid & ~is_explored)
+    feats = row_features(views, t, ctx.diag, ctx.pixel)
+    rays = dense_rays = fallback = 0
+    rng_root = [settings.seed, 31, int(t)]
+    n_todo = len(todo)
+    rec_vals = np.zeros((n_todo, s + h), bool)
+    rec_fail = np.zeros(n_todo, bool)
+    fail_V = []
+    if traced is not None:
+        rec_vals = np.unpackbits(traced["vals"], axis=1, count=s + h).astype(bool)
+        rec_fail = traced["fail"].astype(bool)
+        fail_V = np.unpackbits(traced["fail_V"], axis=1, count=N) if rec_fail.any() else None
+    want_mask = np.zeros(P, bool)
+    if want is not None:
+        want_mask[want] = True
+    out_T = np.zeros((int(want_mask.sum()), N), np.float32)
+    where = np.cumsum(want_mask) - 1
+    kt = 0
+    if runtime is not None:
+        tbasis, ttree, t_labels = runtime
+        kt = tbasis.shape[1] - 1
+        labels = np.full(P, -1, np.int32)
+        coef = np.zeros((P, kt), np.float32)
+        keep = np.zeros((P, N), np.float32) if settings.keep_rows else None
+
+    def emit(rows, T):
+        sel = want_mask[rows]
+        if sel.any():
+            out_T[where[rows[sel]]] = T[sel]
+        if runtime is None:
+            return
+        _, cand = ttree.query(row_features(views[rows], t, ctx.diag, ctx.pixel), k=2)
+        best, best_err, best_coef = None, None, None
+        for c in (t_labels[cand[:, 0]], t_labels[cand[:, 1]]):       # two candidates, no loop
+            tb = tbasis[c]                                           # over rows or clusters
+            a = np.einsum("bkn,bn->bk", tb[:, 1:], T - tb[:, 0])
+            e = np.sum((T - tb[:, 0]) ** 2, axis=1) - np.sum(a * a, axis=1)
+            if best is None:
+                best, best_err, best_coef = c.copy(), e, a
+            else:
+                better = e < best_err
+                best[better], best_coef[better] = c[better], a[better]
+                best_err = np.minimum(e, best_err)
+        labels[rows], coef[rows] = best, best_coef
+        if keep is not None:
+            keep[rows] = T
+
+    for b0 in range(0, len(explored_rows), BLOCK_ROWS):             # explored rows: exact
+        rows = explored_rows[b0:b0 + BLOCK_ROWS]
+        if want is not None and runtime is None and not want_mask[rows].any():
+            continue
+        G, _ = fbuf.rows(rows, trace=False)
+        dense_rays += int(np.count_nonzero(G > 0))
+        emit(rows, G * ctx.explored_V[mine][b0:b0 + len(rows)])
+    fail_at = 0
+    for bi, b0 in enumerate(range(0, n_todo, BLOCK_ROWS)):
+        rows = todo[b0:b0 + BLOCK_ROWS]
+        blk = slice(b0, b0 + len(rows))
+        n_fail = int(rec_fail[blk].sum()) if traced is not None else 0
+        if want is not None and runtime is None and not want_mask[rows].any():
+            fail_at += n_fail
+            continue
+        B = len(rows)
+        G, _ = fbuf.rows(rows, trace=False)
+        G = G.astype(np.float64)
+        dense_rays += int(np.count_nonzero(G > 0))
+        dist, idx = ctx.tree.query(feats[rows], k=min(nb, len(ctx.explored_V)))
+        dist, idx = dist.reshape(B, -1), idx.reshape(B, -1)
+        w = 1.0 / np.maximum(dist, 1e-9)
+        w /= w.sum(axis=1, keepdims=True)
+        prior = np.einsum("bq,bqn->bn", w, ctx.explored_V[idx].astype(np.float64))
+        lab = ctx.v_labels[idx[:, 0]]
+        rng = np.random.default_rng(rng_root + [bi])
+        p = sampling_probability(ctx.lev[lab], G, d["leverage_mix"])
+        cols, ok = systematic(p, s, rng.uniform(size=B))
+        live = (G > 0).astype(np.float64)
+        hcols, hok = systematic(live / np.maximum(live.sum(1, keepdims=True), 1), h,
+                                rng.uniform(size=B))
+        hok &= ~np.any(hcols[:, :, None] == cols[:, None, :], axis=2)
+        use = np.concatenate([ok, hok], axis=1)
+        if traced is None:
+            rr = np.repeat(rows[:, None], s + h, axis=1)
+            cc = np.concatenate([cols, hcols], axis=1)
+            _, Vp = fbuf.pairs(rr[use], cc[use])
+            rays += int(use.sum())
+            rec_vals[blk][use] = Vp.astype(bool)
+        vals = np.where(use, rec_vals[blk], False).astype(np.float64)
+        g_sel = np.take_along_axis(G, cols, axis=1)
+        p_sel = np.take_along_axis(p, cols, axis=1)
+        norm = np.maximum(np.sum(G * G, axis=1, keepdims=True), 1e-300)
+        W = np.where(ok, g_sel ** 2 / np.maximum(s * p_sel, 1e-300) / norm, 0.0)
+        x = fit_rows(prior, ctx.v_comps[lab], cols, vals[:, :s], W, d["ridge"] / N)
+        np.clip(x, 0.0, 1.0, out=x)
+        np.put_along_axis(x, cols, np.where(ok, vals[:, :s], np.take_along_axis(x, cols, 1)), 1)
+        if traced is None:
+            err = heldout_error(x, hcols, vals[:, s:], G, hok)
+            bad = err > settings.target_error
+            rec_fail[blk] = bad
+        else:
+            bad = rec_fail[blk]
+        np.put_along_axis(x, hcols, np.where(hok, vals[:, s:], np.take_along_axis(x, hcols, 1)),
+                          1)
+        if bad.any():
+            if traced is None:
+                _, Vf = fbuf.rows(rows[bad])
+                fail_V.append(Vf)
+                rays += int(np.count_nonzero(G[bad] > 0))
+            else:
+                Vf = fail_V[fail_at:fail_at + n_fail]
+            x[bad] = Vf
+            fallback += int(bad.sum())
+        fail_at += n_fail
+        emit(rows, G * x)
+    if runtime is not None:
+        store.save(f"coef_{t:05d}.npy", coef)
+        if keep is not None:
+            store.save(f"rows_{t:05d}.npy", keep)
+        store.save(f"labels_{t:05d}.npy", labels)
+    if traced is not None:
+        return None, None, out_T
+    fv = np.concatenate(fail_V) if fail_V else np.zeros((0, N), np.uint8)
+    record = {"vals": np.packbits(rec_vals, axis=1), "fail": rec_fail,
+              "fail_V": np.packbits(fv.astype(bool), axis=1)}
+    info = {"explored": int(len(explored_rows)), "reconstructed": int(n_todo),
+            "fallback": fallback, "rays": rays, "dense_rays": dense_rays}
+    return record, info, out_T

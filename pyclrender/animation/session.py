@@ -1,0 +1,144 @@
+"""Relighting a precomputed animation: open a ``NAME.dti`` once, then ``frame(t, lights)`` often.
+
+Per frame, all on the device (kernels/dti.cl): direct light at the gathers for that frame's
+geometry (shadow rays in one launch), its projection once per cluster onto the run-time bases,
+a dot product of k coefficients per view sample, and direct light at the view samples. The
+frame's geometry, view samples and coefficients are uploaded when the frame is first shown and
+kept (``cache_frames`` of them). ``dense=True`` relights from the stored reconstructed rows
+(``keep_rows``) instead, each row its own "cluster": the reference without run-time compression.
+"""
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from typing import Optional
+
+import numpy as np
+import pyopencl as cl
+
+from ..device import Runtime
+from ..scene import load_scene
+from .entries import FrameBuffers
+from .samples import Gathers, gather_frame
+from .storage import DTIFileError, DTIStore
+
+
+class DTISession:
+    """The run time of animation relighting for one NAME.dti folder."""
+
+    def __init__(self, rt: Runtime, path, scene=None, dense: bool = False,
+                 cache_frames: int = 64):
+        self.rt = rt
+        self.store = DTIStore.open(path)
+        p = self.store.meta["params"]
+        self.params = p
+        self.frames = list(p["frames"])
+        self.width, self.height, self.n_gathers = p["width"], p["height"], p["gathers"]
+        if scene is None:
+            try:
+                scene = load_scene(p["source"] or p["scene"])
+            except Exception as exc:   # the scene moved or changed: say which
+                raise DTIFileError(f"{self.store.path}: cannot reload its scene "
+                                   f"{p['source'] or p['scene']!r}: {exc}") from None
+        if scene.name != p["scene"]:
+            raise DTIFileError(f"{self.store.path}: made for scene {p['scene']!r}, "
+                               f"given {scene.name!r}")
+        self.scene = scene.with_resolution(self.width, self.height)
+        gz = self.store.load_npz("gathers.npz")
+        self.gathers = Gathers(gz["tri"], gz["bary"], gz["weight"], gz["key"])
+        if int(self.gathers.tri.max()) >= self.scene.n_triangles:
+            raise DTIFileError(f"{self.store.path}: its gathers name triangles the scene "
+                               f"{self.scene.name!r} does not have (the scene changed)")
+        self.dense = dense
+        if dense and not p.get("keep_rows"):
+            raise DTIFileError(f"{self.store.path}: dense relighting needs a precompute with "
+                               f"keep_rows")
+        mf = cl.mem_flags
+        if not dense:
+            tb = self.store.load("tbasis.npy")
+            self.n_clusters, self.n_basis = tb.shape[0], tb.shape[1]
+            self.d_basis = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=tb)
+            self.d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * tb.shape[0] * tb.shape[1])
+        n = self.width * self.height
+        self.d_grad = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * self.n_gathers)
+        self.d_vdirect = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * n)
+        self.d_ind = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * n)
+        self.d_beauty = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * n)
+        self._cache = OrderedDict()
+        self.cache_frames = int(cache_frames)
+        self.last_ms = {}
+
+    def check_frame(self, t: int) -> int:
+        if t not in self.frames:
+            raise DTIFileError(f"{self.store.path}: frame {t} was not precomputed (frames "
+                               f"{self.frames[0]}..{self.frames[-1]})")
+        return t
+
+    def _frame(self, t: int) -> tuple:
+        if t in self._cache:
+            self._cache.move_to_end(t)
+            return self._cache[t]
+        fs = self.scene.at_frame(t)
+        views = self.store.load(f"views_{t:05d}.npy")
+        fbuf = FrameBuffers(self.rt, fs, views, gather_frame(fs, self.scene, self.gathers))
+        mf = cl.mem_flags
+        ro = mf.READ_ONLY | mf.COPY_HOST_PTR
+        colour = self.store.load(f"colour_{t:05d}.npy")
+        labels = self.store.load(f"labels_{t:05d}.npy")
+        if self.dense:
+            rows = np.ascontiguousarray(self.store.load(f"rows_{t:05d}.npy"), np.float32)
+            coef = np.zeros((len(labels), 1), np.float32)
+            extra = {"d_rows": cl.Buffer(self.rt.ctx, ro, hostbuf=rows),
+                     "d_proj": cl.Buffer(self.rt.ctx, mf.READ_WRITE, 12 * len(rows)),
+                     "n_coef": 0}
+            labels = np.where(labels >= 0, np.arange(len(labels)), -1).astype(np.int32)
+        else:
+            coef = np.ascontiguousarray(self.store.load(f"coef_{t:05d}.npy"), np.float32)
+            extra = {"n_coef": coef.shape[1]}
+            if coef.shape[1] == 0:
+                coef = np.zeros((len(labels), 1), np.float32)
+        bufs = {"fb": fbuf, "d_labels": cl.Buffer(self.rt.ctx, ro, hostbuf=labels),
+                "d_coef": cl.Buffer(self.rt.ctx, ro, hostbuf=coef),
+                "d_colour": cl.Buffer(self.rt.ctx, ro, hostbuf=np.ascontiguousarray(
+                    colour, np.float32)), **extra}
+        self._cache[t] = bufs
+        while len(self._cache) > self.cache_frames:
+            self._cache.popitem(last=False)
+        return bufs
+
+    def frame(self, t: int, lights) -> dict:
+        """Layers ``direct``, ``indirect``, ``beauty`` (H, W, 3) float32 of frame ``t``."""
+        self.check_frame(t)
+        t0 = time.perf_counter()
+        b = self._frame(t)
+        t1 = time.perf_counter()
+        fbuf = b["fb"]
+        q = self.rt.queue
+        fbuf.direct_device(lights, t, "gather", self.d_grad)
+        N = np.uint32(self.n_gathers)
+        if self.dense:
+            n_rows = fbuf.n_views
+            self.rt.kernel("dti.cl", "dti_project")(q, (n_rows,), None, np.uint32(n_rows),
+                                                    np.uint32(1), N, b["d_rows"], self.d_grad,
+                                                    b["d_proj"])
+            proj = b["d_proj"]
+        else:
+            m = self.n_clusters * self.n_basis
+            self.rt.kernel("dti.cl", "dti_project")(q, (m,), None, np.uint32(self.n_clusters),
+                                                    np.uint32(self.n_basis), N, self.d_basis,
+                                                    self.d_grad, self.d_proj)
+            proj = self.d_proj
+        fbuf.direct_device(lights, t, "view", self.d_vdirect)
+        n = fbuf.n_views
+        self.rt.kernel("dti.cl", "dti_shade")(q, (n,), None, np.uint32(n), np.uint32(b["n_coef"]),
+                                              b["d_labels"], b["d_coef"], b["d_colour"], proj,
+                                              self.d_vdirect, self.d_ind, self.d_beauty)
+        out = {}
+        for name, buf in (("direct", self.d_vdirect), ("indirect", self.d_ind),
+                          ("beauty", self.d_beauty)):
+            a = np.empty((n, 3), np.float32)
+            cl.enqueue_copy(q, a, buf)
+            out[name] = a.reshape(self.height, self.width, 3)
+        t2 = time.perf_counter()
+        self.last_ms = {"upload_ms": 1e3 * (t1 - t0), "frame_ms": 1e3 * (t2 - t1)}
+        return out
