@@ -1,7 +1,4 @@
 """Keyframed rigid animation in the scene format, the cornell-animated scene, run-time lights."""
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -87,18 +84,17 @@ def test_cornell_animated_moves_a_diffuse_and_a_glossy_object_and_dollies():
         assert np.linalg.norm(b.vertices[s.vertices].mean(0) - a.vertices[s.vertices].mean(0)) > 0.5
 
 
-def test_render_frame_cli(tmp_path):
+def test_render_frame_cli(tmp_path, capsys):
+    from pyclrender.cli import main
+
     out = tmp_path / "f.exr"
-    r = subprocess.run([sys.executable, "-m", "pyclrender", "render", "cornell-animated",
-                        "--frame", "12", "--spp", "1", "--width", "32", "--height", "18",
-                        "-o", str(out), "--quiet"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
+    assert main(["render", "cornell-animated", "--frame", "12", "--spp", "1", "--width", "32",
+                 "--height", "18", "-o", str(out), "--quiet", "--device", "pocl"]) == 0
     assert out.is_file() and out.with_suffix(".png").is_file()
-    assert "frame 12" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "pyclrender", "render", "cornell-animated",
-                        "--frame", "99", "-o", str(tmp_path / "g.exr")], capture_output=True,
-                       text=True)
-    assert r.returncode == 2 and "outside the animation's frames" in r.stderr
+    assert "frame 12" in capsys.readouterr().out
+    assert main(["render", "cornell-animated", "--frame", "99", "-o",
+                 str(tmp_path / "g.exr")]) == 2
+    assert "outside the animation's frames" in capsys.readouterr().err
     assert not (tmp_path / "g.exr").exists()
 
 

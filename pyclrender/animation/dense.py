@@ -15,7 +15,7 @@ def dense_indirect(session: DTISession, light_sets: list, t: int) -> tuple:
     of lights in ``light_sets``: ([(H, W, 3) float32 per set], rays traced)."""
     session.check_frame(t)
     fbuf = session._frame(t)["fb"]
-    colour = session.store.load(f"colour_{t:05d}.npy").astype(np.float64)
+    colour = session.store.load(f"colour_{session.aliases.get(t, t):05d}.npy").astype(np.float64)
     radiance = [fbuf.direct(lights, t, "gather").astype(np.float64) for lights in light_sets]
     P = fbuf.n_views
     out = [np.zeros((P, 3)) for _ in light_sets]

@@ -66,7 +66,7 @@ class Settings:
 
 def derived(settings: Settings, n_explored: int) -> dict:
     """Subspace sizes and entry counts that follow from the quality parameter."""
-    k = int(min(8, max(1, settings.gathers // 64)))
+    k = int(min(8, max(2, settings.gathers // 16)))
     clusters = int(min(64, max(1, n_explored // (8 * (k + 1)))))
     n_rows = settings.width * settings.height * len(settings.frames)
     fit_rows = int(min(n_rows, 12000))
@@ -181,11 +181,23 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     gz = store.load_npz("gathers.npz")
     gathers = Gathers(gz["tri"], gz["bary"], gz["weight"], gz["key"])
     frames = {t: scene.at_frame(t) for t in settings.frames}
-    for i, t in enumerate(settings.frames):
+    # Frames whose geometry and camera equal an earlier frame's (a held pose) are aliases of it:
+    # computed once, so identical frames relight identically (no flicker from sampling).
+    uframes, aliases, seen = [], {}, {}
+    for t in settings.frames:
+        key = _frame_digest(frames[t])
+        if key in seen:
+            aliases[str(t)] = seen[key]
+        else:
+            seen[key] = t
+            uframes.append(t)
+    store.meta["aliases"] = aliases
+    UF = len(uframes)
+    for i, t in enumerate(uframes):
         if not store.has(f"views_{t:05d}.npy"):
             store.save(f"views_{t:05d}.npy", view_samples(rt, frames[t]))
-        say("view samples", (i + 1) / F)
-    views = {t: store.load(f"views_{t:05d}.npy") for t in settings.frames}
+        say("view samples", (i + 1) / UF)
+    views = {t: store.load(f"views_{t:05d}.npy") for t in uframes}
     t0 = _tick(stats, "samples", t0)
 
     lo, hi = scene.bounds()
@@ -198,27 +210,27 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     moving = set()
     if anim is not None:
         moving = {i for i, s in enumerate(scene.shapes) if s.name in anim.shapes}
-    key_step = max(1, F // 4)
+    key_step = max(1, UF // 4)
     if not store.done("explore_plan"):
         order = np.argsort(_morton2(settings.width, settings.height), kind="stable")
         scores = []
-        for i, t in enumerate(settings.frames):
+        for i, t in enumerate(uframes):
             s = explore_scores(views[t], settings.width, settings.height, moving)
-            if i % key_step == 0 or i == F - 1:
+            if i % key_step == 0 or i == UF - 1:
                 s = 2.0 * s                                   # keyframes
             scores.append(s[order])
         scores = np.concatenate(scores)
         n_valid = int(np.count_nonzero(scores))
         budget = int(math.ceil(settings.explore * n_valid))
-        budget = max(budget, min(n_valid, 16 * F))
+        budget = max(budget, min(n_valid, 16 * UF))
         offset = float(np.random.default_rng([settings.seed, 17]).uniform())
         picked = choose_explored(scores, budget, offset)
         frame_of, pix = np.divmod(picked, P)
-        for i, t in enumerate(settings.frames):
+        for i, t in enumerate(uframes):
             store.save(f"plan_{t:05d}.npy", np.sort(order[pix[frame_of == i]]).astype(np.int32))
         store.meta["n_valid_rows"] = n_valid
         store.mark("explore_plan")
-    plan = {t: store.load(f"plan_{t:05d}.npy") for t in settings.frames}
+    plan = {t: store.load(f"plan_{t:05d}.npy") for t in uframes}
     n_explored = int(sum(len(p) for p in plan.values()))
     d = derived(settings, n_explored)
     disk, memory = estimate_bytes(settings, n_explored, d["t_components"], d["clusters"])
@@ -235,15 +247,15 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
                                       {**gather_frame(frames[t], scene, gathers)})
         return buffers[t]
 
-    for i, t in enumerate(settings.frames):
+    for i, t in enumerate(uframes):
         name = f"explored_{t:05d}.npz"
         if not store.has(name):
             G, V = fb(t).rows(plan[t])
             store.save_npz(name, rows=plan[t], V=np.packbits(V.astype(bool), axis=1),
                            rays=np.int64(np.count_nonzero(G > 0)))
-        say("explore", (i + 1) / F)
+        say("explore", (i + 1) / UF)
     explored_V, explored_feat, explored_rays = [], [], 0
-    for t in settings.frames:
+    for t in uframes:
         z = store.load_npz(f"explored_{t:05d}.npz")
         explored_V.append(np.unpackbits(z["V"], axis=1, count=N))
         explored_feat.append(row_features(views[t][z["rows"]], t, diag, pixel))
@@ -278,16 +290,16 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     ctx = _Context(views=views, plan=plan, explored_V=explored_V, v_labels=v_labels,
                    v_comps=v_comps, lev=lev, tree=tree, diag=diag, pixel=pixel, d=d,
                    settings=settings, offsets=np.cumsum([0] + [len(plan[t]) for t in
-                                                            settings.frames]))
-    sample = _fit_sample(settings, views, d["fit_rows"])
+                                                            uframes]))
+    sample = _fit_sample(settings.seed, uframes, views, d["fit_rows"])
     kept = []
-    for i, t in enumerate(settings.frames):
+    for i, t in enumerate(uframes):
         if str(t) not in store.meta.get("frames", {}):    # else done before an interruption
             traced, info, _ = _reconstruct_frame(fb(t), t, i, ctx, None, None)
             store.save_npz(f"traced_{t:05d}.npz", **traced)
             store.meta.setdefault("frames", {})[str(t)] = info
             store.flush()
-        say("reconstruct", (i + 1) / F)
+        say("reconstruct", (i + 1) / UF)
     t0 = _tick(stats, "reconstruct", t0)
 
     # ---- run-time compression: LPCA on a sample of reconstructed T rows (pass 2 replays the
@@ -296,12 +308,12 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     kt, Ct = d["t_components"], d["t_clusters"]
     if not store.done("tmodel"):
         rows_T, feats = [], []
-        for i, t in enumerate(settings.frames):
+        for i, t in enumerate(uframes):
             traced = store.load_npz(f"traced_{t:05d}.npz")
             _, _, T = _reconstruct_frame(fb(t), t, i, ctx, traced, sample[t])
             rows_T.append(T)
             feats.append(row_features(views[t][sample[t]], t, diag, pixel))
-            say("run-time subspaces", 0.5 * (i + 1) / F)
+            say("run-time subspaces", 0.5 * (i + 1) / UF)
         X = np.concatenate(rows_T).astype(np.float64)
         model = LPCA(n_clusters=min(Ct, len(X)), n_components=min(kt, N - 1), max_iter=15,
                      random_state=settings.seed).fit(X)
@@ -315,14 +327,14 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     tbasis = store.load("tbasis.npy").astype(np.float64)
     tm = store.load_npz("tmodel.npz")
     ttree, t_labels = cKDTree(tm["features"]), tm["labels"]
-    for i, t in enumerate(settings.frames):
+    for i, t in enumerate(uframes):
         if not store.has(f"colour_{t:05d}.npy"):
             traced = store.load_npz(f"traced_{t:05d}.npz")
             valid = np.flatnonzero(views[t]["material"] >= 0)
             _reconstruct_frame(fb(t), t, i, ctx, traced, valid, store=store,
                                runtime=(tbasis, ttree, t_labels))
             store.save(f"colour_{t:05d}.npy", row_colour(frames[t].materials, views[t]))
-        say("run-time compression", (i + 1) / F)
+        say("run-time compression", (i + 1) / UF)
     t0 = _tick(stats, "run-time compression", t0)
 
     fr = store.meta["frames"]
@@ -366,16 +378,25 @@ class _Context:
     offsets: np.ndarray
 
 
-def _fit_sample(settings: Settings, views: dict, n: int) -> dict:
+def _frame_digest(frame_scene) -> str:
+    import hashlib
+
+    from ..scene.camera import camera_vectors
+    h = hashlib.sha256(np.ascontiguousarray(frame_scene.vertices).tobytes())
+    h.update(camera_vectors(frame_scene.camera).tobytes())
+    return h.hexdigest()
+
+
+def _fit_sample(seed: int, uframes: list, views: dict, n: int) -> dict:
     """Rows (per frame, sorted) the run-time LPCA is fitted on: a seeded uniform sample of the
     valid view samples of all frames."""
-    valid = [np.flatnonzero(views[t]["material"] >= 0) for t in settings.frames]
+    valid = [np.flatnonzero(views[t]["material"] >= 0) for t in uframes]
     total = sum(len(v) for v in valid)
-    rng = np.random.default_rng([settings.seed, 41])
+    rng = np.random.default_rng([seed, 41])
     pick = np.sort(rng.permutation(total)[:min(n, total)])
     bounds = np.cumsum([0] + [len(v) for v in valid])
     return {t: valid[i][pick[(pick >= bounds[i]) & (pick < bounds[i + 1])] - bounds[i]]
-            for i, t in enumerate(settings.frames)}
+            for i, t in enumerate(uframes)}
 
 
 def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional[dict],

@@ -4,7 +4,13 @@ Per frame, all on the device (kernels/dti.cl): direct light at the gathers for t
 geometry (shadow rays in one launch), its projection once per cluster onto the run-time bases,
 a dot product of k coefficients per view sample, and direct light at the view samples. The
 frame's geometry, view samples and coefficients are uploaded when the frame is first shown and
-kept (``cache_frames`` of them). ``dense=True`` relights from the stored reconstructed rows
+kept (``cache_frames`` of them).
+
+Near-light fall-back: when a light sits close to a surface, a few gathers carry most of the light
+and the run-time compression's error at those columns dominates the frame. When the hottest
+gathers (N / 64, from 2 to ``hot_gathers``) hold more than ``hot_share`` of the gathers' power, their columns are
+computed exactly for this frame (one batch of shadow rays, cached per frame and gather set) and
+the compressed transfer is corrected at those columns. ``dense=True`` relights from the stored reconstructed rows
 (``keep_rows``) instead, each row its own "cluster": the reference without run-time compression.
 """
 from __future__ import annotations
@@ -27,12 +33,13 @@ class DTISession:
     """The run time of animation relighting for one NAME.dti folder."""
 
     def __init__(self, rt: Runtime, path, scene=None, dense: bool = False,
-                 cache_frames: int = 64):
+                 cache_frames: int = 64, hot_gathers: int = 16, hot_share: float = 0.25):
         self.rt = rt
         self.store = DTIStore.open(path)
         p = self.store.meta["params"]
         self.params = p
         self.frames = list(p["frames"])
+        self.aliases = {int(k): int(v) for k, v in self.store.meta.get("aliases", {}).items()}
         self.width, self.height, self.n_gathers = p["width"], p["height"], p["gathers"]
         if scene is None:
             try:
@@ -56,6 +63,7 @@ class DTISession:
         mf = cl.mem_flags
         if not dense:
             tb = self.store.load("tbasis.npy")
+            self.tbasis = tb
             self.n_clusters, self.n_basis = tb.shape[0], tb.shape[1]
             self.d_basis = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=tb)
             self.d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * tb.shape[0] * tb.shape[1])
@@ -67,6 +75,9 @@ class DTISession:
         self._cache = OrderedDict()
         self.cache_frames = int(cache_frames)
         self.last_ms = {}
+        self.hot_gathers, self.hot_share = int(hot_gathers), float(hot_share)
+        self._hot = {}
+        self.hot_frames = 0
 
     def check_frame(self, t: int) -> int:
         if t not in self.frames:
@@ -75,6 +86,7 @@ class DTISession:
         return t
 
     def _frame(self, t: int) -> tuple:
+        t = self.aliases.get(t, t)      # a held pose shares its first frame's data
         if t in self._cache:
             self._cache.move_to_end(t)
             return self._cache[t]
@@ -106,6 +118,34 @@ class DTISession:
             self._cache.popitem(last=False)
         return bufs
 
+    def _hot_columns(self, t: int, b: dict):
+        """(rows, correction (rows, 3)) of the near-light fall-back, or None when the gathers'
+        power is not concentrated."""
+        fbuf = b["fb"]
+        rad = np.empty((self.n_gathers, 3), np.float32)
+        cl.enqueue_copy(self.rt.queue, rad, self.d_grad)
+        power = rad.mean(axis=1).astype(np.float64) * fbuf.gflat[:, 6]
+        total = power.sum()
+        m = int(np.clip(self.n_gathers // 64, 2, self.hot_gathers))   # a few percent at most
+        J = np.sort(np.argpartition(-power, m - 1)[:m])
+        if not total > 0 or power[J].sum() <= self.hot_share * total:
+            return None
+        self.hot_frames += 1
+        key = (t, J.tobytes())
+        if key not in self._hot:
+            rows = np.flatnonzero(fbuf.vmat >= 0)
+            rr, cc = np.repeat(rows, m), np.tile(J, len(rows))
+            G, V = fbuf.pairs(rr, cc)
+            exact = (G * V).reshape(len(rows), m).astype(np.float64)
+            labels = self.store.load(f"labels_{self.aliases.get(t, t):05d}.npy")[rows]
+            coef = self.store.load(f"coef_{self.aliases.get(t, t):05d}.npy")[rows]
+            tb = self.tbasis[labels][:, :, J].astype(np.float64)        # (R, K + 1, m)
+            approx = tb[:, 0] + np.einsum("rk,rkm->rm", coef, tb[:, 1:])
+            colour = self.store.load(f"colour_{self.aliases.get(t, t):05d}.npy")[rows]
+            self._hot = {key: (rows, exact - approx, colour)}            # one entry: a frame's
+        rows, diff, colour = self._hot[key]
+        return rows, (colour * (diff @ rad[J].astype(np.float64))).astype(np.float32)
+
     def frame(self, t: int, lights) -> dict:
         """Layers ``direct``, ``indirect``, ``beauty`` (H, W, 3) float32 of frame ``t``."""
         self.check_frame(t)
@@ -115,6 +155,7 @@ class DTISession:
         fbuf = b["fb"]
         q = self.rt.queue
         fbuf.direct_device(lights, t, "gather", self.d_grad)
+        hot = None if self.dense else self._hot_columns(t, b)
         N = np.uint32(self.n_gathers)
         if self.dense:
             n_rows = fbuf.n_views
@@ -139,6 +180,11 @@ class DTISession:
             a = np.empty((n, 3), np.float32)
             cl.enqueue_copy(q, a, buf)
             out[name] = a.reshape(self.height, self.width, 3)
+        if hot is not None:
+            rows, delta = hot
+            for name in ("indirect", "beauty"):
+                flat = out[name].reshape(-1, 3)
+                flat[rows] += delta
         t2 = time.perf_counter()
         self.last_ms = {"upload_ms": 1e3 * (t1 - t0), "frame_ms": 1e3 * (t2 - t1)}
         return out
