@@ -133,3 +133,20 @@ def test_lights_file_with_keyframes(tmp_path):
                  'keyframes = [{frame = 3}, {frame = 1}]\n')
     with pytest.raises(LightError, match="frames must increase"):
         load_lights(f)
+
+
+def test_the_documented_animation_example_loads():
+    import re
+    import tomllib
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scene-format.md").read_text()
+    section = text[text.index("### `[animation]`"):text.index("### Run-time lights")]
+    block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+    doc = tomllib.loads(block + '\n[[material]]\nname = "white"\ntype = "lambert"\n'
+                                'albedo = 0.7\n')
+    scene = scene_from_dict(doc)
+    assert scene.animation.n_frames == 24
+    box = scene.shapes[0]
+    moved = scene.at_frame(23).vertices[box.vertices].mean(0) - scene.vertices[box.vertices].mean(0)
+    np.testing.assert_allclose(moved, [1, 0, 0], atol=1e-5)
