@@ -24,7 +24,8 @@ import numpy as np
 def leverage(components: np.ndarray) -> np.ndarray:
     """(C, N) leverage scores of the clusters' bases (each row sums to 1; uniform for a cluster
     without directions)."""
-    lev = np.einsum("ckn,ckn->cn", components, components)
+    c = np.asarray(components, np.float64)
+    lev = np.einsum("ckn,ckn->cn", c, c)
     total = lev.sum(axis=1, keepdims=True)
     n = components.shape[2]
     return np.where(total > 0, lev / np.maximum(total, 1e-300), 1.0 / n)
