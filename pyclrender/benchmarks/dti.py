@@ -1,7 +1,8 @@
 """``bench dti``: the adaptive direct-to-indirect precompute at several explored fractions, relit
 under lights never used to tune anything, against (a) the dense tensor streamed in blocks
 (compression and reconstruction error alone) and (b) the path tracer's direct + one bounce
-(total error, gather discretisation included); flicker; frame time; storage.
+(total error, gather discretisation included; the path tracer's own noise, estimated from two
+independent halves, is subtracted from the squared error); flicker; frame time; storage.
 
 Errors are relative RMSE of the relit indirect over all frames and pixels of a light's sequence
 (sqrt(sum |a - r|^2 / sum |r|^2)); ``relrmse_dense`` is the mean over lights, ``_worst_light`` the
@@ -36,9 +37,9 @@ BENCH_LIGHTS = ["spot:pos=-0.35,0.95,0.3:dir=0.25,-1,-0.2:cone=35:falloff=10:col
                 "point:pos=-0.2,0.3,0.75:color=1.5,1.2,1.0"]
 
 SETTINGS = {"quick": {"width": 64, "height": 36, "gathers": 512, "frames": "0:23:3",
-                      "explore": [0.01, 0.03, 0.1], "path_frames": 2, "spp": 256},
+                      "explore": [0.01, 0.03, 0.1], "path_frames": 2, "spp": 512},
             "full": {"width": 160, "height": 90, "gathers": 2048, "frames": "0:23",
-                     "explore": [0.005, 0.01, 0.02, 0.05], "path_frames": 3, "spp": 512}}
+                     "explore": [0.005, 0.01, 0.02, 0.05], "path_frames": 3, "spp": 1024}}
 
 
 def _frames(text: str, all_frames: list) -> list:
@@ -117,24 +118,38 @@ def bench_dti(rt: Runtime, scene_name: str, out: Path, quick: bool = True,
                 np.savez(fh, rays=dense_rays,
                          **{f"l{i}_f{t}": v for (i, t), v in dense.items()})
         log(f"  dense tensor streamed in {time.perf_counter() - t0:.1f} s ({dense_rays:,} rays)")
-    # (b) the path tracer on a few frames
+    # (b) the path tracer on a few frames, as two independent halves: their difference estimates
+    # the reference's own noise, which is subtracted from the squared errors (as bench glossy)
     pick = [frames[int(round(x))] for x in np.linspace(0, len(frames) - 1, cfg["path_frames"])]
-    path_ref = {}
+    halves = {}
     pt_file = cache / f"{tag}_path{cfg['spp']}.npz"
     if pt_file.is_file():
         z = np.load(pt_file)
-        path_ref = {(i, t): z[f"l{i}_f{t}"] for i in range(len(lights)) for t in pick}
+        halves = {(i, t, h): z[f"l{i}_f{t}_h{h}"] for i in range(len(lights)) for t in pick
+                  for h in (0, 1)}
     else:
         t0 = time.perf_counter()
         for t in pick:
             fs = scene.with_resolution(cfg["width"], cfg["height"]).at_frame(t)
             for i, ls in enumerate(lights):
-                path_ref[i, t] = path_traced_one_bounce(rt, fs, ls, t, cfg["spp"])["indirect"]
+                for h in (0, 1):
+                    halves[i, t, h] = path_traced_one_bounce(rt, fs, ls, t, cfg["spp"] // 2,
+                                                             seed=1 + h)["indirect"]
         from ..imageio.atomic import atomic_path
         with atomic_path(pt_file) as tmp:
             with open(tmp, "wb") as fh:
-                np.savez(fh, **{f"l{i}_f{t}": v for (i, t), v in path_ref.items()})
+                np.savez(fh, **{f"l{i}_f{t}_h{h}": v for (i, t, h), v in halves.items()})
         log(f"  path tracer references in {time.perf_counter() - t0:.1f} s")
+    path_ref = {(i, t): 0.5 * (halves[i, t, 0] + halves[i, t, 1])
+                for i in range(len(lights)) for t in pick}
+    noise = {i: sum(float(np.sum((halves[i, t, 0] - halves[i, t, 1]) ** 2)) / 4 for t in pick)
+             for i in range(len(lights))}
+
+    def path_error(got: dict, i: int) -> float:
+        num = sum(float(np.sum((got[t] - path_ref[i, t]) ** 2)) for t in pick)
+        den = sum(float(np.sum(path_ref[i, t] ** 2)) for t in pick)
+        return float(np.sqrt(max(num - noise[i], 0.0) / max(den, 1e-30)))
+
     for explore, session in sessions.items():
         errs, p_errs, ms = [], [], []
         for i, ls in enumerate(lights):
@@ -144,7 +159,7 @@ def bench_dti(rt: Runtime, scene_name: str, out: Path, quick: bool = True,
                 session.frame(t, ls)                              # timed when warm
                 ms.append(session.last_ms["frame_ms"])
             errs.append(_errors(got, {t: dense[i, t] for t in frames}, masks, frames))
-            p_errs.append(_errors(got, {t: path_ref[i, t] for t in pick}, masks, pick)["rel"])
+            p_errs.append(path_error(got, i))
         sm = session.store.meta["summary"]
         rows.append({"scene": scene.name, "frames": len(frames), "width": cfg["width"],
                      "height": cfg["height"], "gathers": cfg["gathers"],
@@ -159,8 +174,7 @@ def bench_dti(rt: Runtime, scene_name: str, out: Path, quick: bool = True,
                      "flicker": float(np.mean([e["flicker"] for e in errs])),
                      "frame_ms": float(np.median(ms)), "storage_mb": sm["storage_mb"]})
     # the dense tensor's own distance to the path tracer: the gather discretisation alone
-    dense_path = float(np.mean([_errors({t: dense[i, t] for t in pick},
-                                        {t: path_ref[i, t] for t in pick}, masks, pick)["rel"]
+    dense_path = float(np.mean([path_error({t: dense[i, t] for t in pick}, i)
                                 for i in range(len(lights))]))
     rows.append({"scene": scene.name, "frames": len(frames), "width": cfg["width"],
                  "height": cfg["height"], "gathers": cfg["gathers"], "explored_fraction": 1.0,
