@@ -20,8 +20,8 @@ from pyclrender.scene.transforms import compose, rotate, scale, translate
 
 
 def build(width: int = 160, height: int = 90, frames: int = 24,
-          sphere_subdivisions: int = 2) -> Scene:
-    """The scene at ``width`` x ``height`` with ``frames`` frames (>= 2); ~700 triangles."""
+          sphere_subdivisions: int = 3) -> Scene:
+    """The scene at ``width`` x ``height`` with ``frames`` frames (>= 2); ~1.3k triangles."""
     if int(frames) < 2:
         raise ValueError(f"cornell-animated needs frames >= 2, got {frames}")
     last = int(frames) - 1
@@ -55,7 +55,8 @@ def build(width: int = 160, height: int = 90, frames: int = 24,
     scene = b.build()
     # The box slides right along the back and turns a quarter revolution about its own axis;
     # the sphere rolls left along the front (their paths never meet); the camera dollies in by 0.6.
-    box = Track((Keyframe(0.0), Keyframe(last / 2, (0.45, 0.0, 0.0), tuple(quaternion((0, 1, 0), 45))),
+    box = Track((Keyframe(0.0),
+                 Keyframe(last / 2, (0.45, 0.0, 0.0), tuple(quaternion((0, 1, 0), 45))),
                  Keyframe(float(last), (0.9, 0.0, 0.0), tuple(quaternion((0, 1, 0), 90)))),
                 pivot=(-0.55, -0.7, -0.3))
     ball = Track((Keyframe(0.0), Keyframe(float(last), (-0.9, 0.0, 0.0),

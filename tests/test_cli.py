@@ -77,7 +77,9 @@ def test_bench_render_writes_csv(tmp_path, capsys):
     assert main(["bench", "render", "--size", "8", "--spp", "1", "--repeats", "1", "--device",
                  "pocl", "--out", str(tmp_path)]) == 0
     lines = (tmp_path / "render.csv").read_text().splitlines()
-    assert lines[0].startswith("scene,width,height") and len(lines) == 4
+    from pyclrender.scene import list_builtin_scenes
+    assert lines[0].startswith("scene,width,height")
+    assert len(lines) == 1 + len(list_builtin_scenes())
 
 
 @pytest.mark.slow

@@ -190,3 +190,10 @@ def test_cli_precompute_and_relight(tmp_path, capsys):
         assert not bad.exists()
     assert main(["precompute-animation", "cornell-glossy", "-o", str(tmp_path / "x.dti")]) == 2
     assert "not animated" in capsys.readouterr().err
+
+
+def test_a_changed_scene_is_refused(pocl, tmp_path):
+    st, _ = run(pocl, tmp_path, frames=(0, 23), explore=0.1)
+    other = load_scene("cornell-animated", sphere_subdivisions=2)
+    with pytest.raises(DTIFileError, match="changed since the precompute"):
+        DTISession(pocl, st.path, scene=other)

@@ -19,7 +19,7 @@ def project(camera, points):
 
 
 def test_list():
-    assert list_builtin_scenes() == ["chess", "cornell-glossy", "gloss-ladder"]
+    assert list_builtin_scenes() == ["chess", "cornell-animated", "cornell-glossy", "gloss-ladder"]
 
 
 @pytest.mark.parametrize("name", list_builtin_scenes())

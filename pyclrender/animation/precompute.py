@@ -170,7 +170,8 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
                 raise ValueError(f"scene {scene.name!r} is not animated: only frame 0 exists")
         else:
             anim.check_frame(t)
-    params = {**asdict(settings), "scene": scene.name, "source": source}
+    params = {**asdict(settings), "scene": scene.name, "source": source,
+              "scene_digest": scene_digest(scene)}
     say = progress or (lambda stage, frac: None)
     store = DTIStore.create_or_resume(out, params)
     stats = Stats(**store.meta.get("stats", {})) if store.meta.get("stats") else Stats()
@@ -382,6 +383,17 @@ class _Context:
     d: dict
     settings: Settings
     offsets: np.ndarray
+
+
+def scene_digest(scene) -> str:
+    """SHA-256 of the rest pose's geometry and materials: a NAME.dti is only valid for it."""
+    import hashlib
+
+    h = hashlib.sha256(np.ascontiguousarray(scene.vertices).tobytes())
+    h.update(np.ascontiguousarray(scene.triangles).tobytes())
+    h.update(np.ascontiguousarray(scene.triangle_material).tobytes())
+    h.update(scene.material_records().tobytes())
+    return h.hexdigest()
 
 
 def _frame_digest(frame_scene) -> str:

@@ -6,12 +6,13 @@ a dot product of k coefficients per view sample, and direct light at the view sa
 frame's geometry, view samples and coefficients are uploaded when the frame is first shown and
 kept (``cache_frames`` of them).
 
-Near-light fall-back: when a light sits close to a surface, a few gathers carry most of the light
-and the run-time compression's error at those columns dominates the frame. When the hottest
-gathers (N / 64, from 2 to ``hot_gathers``) hold more than ``hot_share`` of the gathers' power, their columns are
-computed exactly for this frame (one batch of shadow rays, cached per frame and gather set) and
-the compressed transfer is corrected at those columns. ``dense=True`` relights from the stored reconstructed rows
-(``keep_rows``) instead, each row its own "cluster": the reference without run-time compression.
+Near-light fall-back: when a light sits close to a surface, a few gathers carry most of the
+light and the run-time compression's error at those columns dominates the frame. When the
+hottest gathers (N / 64 of them, from 2 to ``hot_gathers``) hold more than ``hot_share`` of the
+gathers' power, their columns are computed exactly for this frame (one batch of shadow rays,
+cached per frame and gather set) and the compressed transfer is corrected at those columns.
+``dense=True`` relights from the stored reconstructed rows (``keep_rows``) instead, each row its
+own "cluster": the reference without run-time compression.
 """
 from __future__ import annotations
 
@@ -50,6 +51,10 @@ class DTISession:
         if scene.name != p["scene"]:
             raise DTIFileError(f"{self.store.path}: made for scene {p['scene']!r}, "
                                f"given {scene.name!r}")
+        from .precompute import scene_digest
+        if p.get("scene_digest") != scene_digest(scene):
+            raise DTIFileError(f"{self.store.path}: the scene {p['scene']!r} changed since the "
+                               f"precompute (its geometry or materials differ); precompute again")
         self.scene = scene.with_resolution(self.width, self.height)
         gz = self.store.load_npz("gathers.npz")
         self.gathers = Gathers(gz["tri"], gz["bary"], gz["weight"], gz["key"])

@@ -54,8 +54,8 @@ def _moving_mask(session: DTISession, t: int) -> np.ndarray:
 
     anim = session.scene.animation
     moving = [i for i, s in enumerate(session.scene.shapes) if anim and s.name in anim.shapes]
-    shape = session.store.load(f"views_{session.aliases.get(t, t):05d}.npy")["shape"].reshape(session.height,
-                                                                     session.width)
+    views = session.store.load(f"views_{session.aliases.get(t, t):05d}.npy")
+    shape = views["shape"].reshape(session.height, session.width)
     return binary_dilation(np.isin(shape, moving), iterations=3)
 
 
