@@ -38,8 +38,10 @@ BENCH_LIGHTS = ["spot:pos=-0.35,0.95,0.3:dir=0.25,-1,-0.2:cone=35:falloff=10:col
 
 SETTINGS = {"quick": {"width": 64, "height": 36, "gathers": 512, "frames": "0:23:3",
                       "explore": [0.01, 0.03, 0.1], "path_frames": 2, "spp": 512},
-            "full": {"width": 160, "height": 90, "gathers": 2048, "frames": "0:23",
-                     "explore": [0.005, 0.01, 0.02, 0.05], "path_frames": 3, "spp": 1024}}
+            # sized to run in about 8 minutes on 2 idle cores (the issue's 320 x 180 x 4096 x 24
+            # takes hours there: see the report); --width/--height/--gathers/--frames override
+            "full": {"width": 96, "height": 54, "gathers": 1024, "frames": "0:23:2",
+                     "explore": [0.01, 0.03], "path_frames": 2, "spp": 512}}
 
 
 def _frames(text: str, all_frames: list) -> list:

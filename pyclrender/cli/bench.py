@@ -111,7 +111,8 @@ def _register_dti(bsub, add_device_option) -> None:
     t.add_argument("scene", nargs="?", default="cornell-animated",
                    help="an animated scene (default cornell-animated)")
     t.add_argument("--quick", action="store_true",
-                   help="64x36, 512 gathers, 8 frames, explore 1/3/10%% (minutes on 2 cores)")
+                   help="64x36, 512 gathers, 8 frames, explore 1/3/10%% (minutes on 2 cores); "
+                        "default 96x54, 1024 gathers, 12 frames, explore 1/3%%")
     t.add_argument("--width", type=int)
     t.add_argument("--height", type=int)
     t.add_argument("--gathers", type=int)
