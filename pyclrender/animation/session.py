@@ -80,6 +80,8 @@ class DTISession:
         self._cache = OrderedDict()
         self.cache_frames = int(cache_frames)
         self.last_ms = {}
+        for name in ("dti_project", "dti_shade", "dti_direct", "dti_pairs"):
+            rt.kernel("dti.cl", name)          # built at open, not inside the first frame's time
         self.hot_gathers, self.hot_share = int(hot_gathers), float(hot_share)
         self._hot = {}
         self.hot_frames = 0
