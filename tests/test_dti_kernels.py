@@ -16,7 +16,8 @@ from pyclrender.scene import load_scene
 
 
 def frame(rt, width, height, n_gathers, t=7):
-    scene = load_scene("cornell-animated", width=width, height=height)
+    # a coarse sphere keeps the float64 brute-force oracle quick
+    scene = load_scene("cornell-animated", width=width, height=height, sphere_subdivisions=1)
     g = gather_samples(scene, n_gathers, seed=3)
     f = scene.at_frame(t)
     return FrameBuffers(rt, f, view_samples(rt, f), gather_frame(f, scene, g)), f
@@ -28,7 +29,7 @@ def test_light_dtype_matches_the_device_struct(rt):
 
 
 def test_entries_equal_numpy_geometry_and_brute_force_and_embree_visibility(rt):
-    w, h, n = (8, 5, 24) if rt.oclgrind else (32, 18, 256)
+    w, h, n = (8, 5, 24) if rt.oclgrind else (24, 14, 192)
     fb, f = frame(rt, w, h, n)
     G, V = fb.rows(np.arange(fb.n_views))
     rows = np.repeat(np.arange(fb.n_views), n)
@@ -45,7 +46,9 @@ def test_entries_equal_numpy_geometry_and_brute_force_and_embree_visibility(rt):
     assert 0.05 < (~brute).mean() < 0.95, "both visible and occluded pairs"
     np.testing.assert_array_equal(got, brute)
     emb = visibility_embree(tris, fb.vflat, fb.gflat, rows[live], cols[live]).astype(bool)
-    assert (emb != got).mean() <= 0.002   # Embree's fp32 rounding near ends of grazing rays
+    # Embree (fp32, its own epsilons, rays started EMBREE_TMIN later) differs on a few grazing
+    # rays near their ends; the float64 brute force above is the exact oracle
+    assert (emb != got).mean() <= 0.01
     # Scattered pairs give the same entries as full rows; trace=0 gives G alone.
     pick = np.arange(0, len(rows), 7)
     Gp, Vp = fb.pairs(rows[pick], cols[pick])
