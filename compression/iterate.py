@@ -65,7 +65,8 @@ def _fix_empty(X, labels, means, components, k) -> tuple:
 def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str, strategy: str,
                     max_iter: int, tol: float, rng: np.random.Generator,
                     rt: Runtime = None, sortmeans_reading: str = "R2",
-                    resume_from: Optional[IterationState] = None) -> Iterator[IterationState]:
+                    resume_from: Optional[IterationState] = None,
+                    engine=None) -> Iterator[IterationState]:
     """Run LPCA on validated float64 data X (N, D); yield the state after every iteration.
 
     Stops when the labels no longer change (that state has ``converged=True`` and repeats the
@@ -75,13 +76,19 @@ def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str
     reloaded from a checkpoint with its float64 arrays unchanged); the run goes on with the
     iteration after it and yields exactly what an uninterrupted run would have. ``rng`` is only
     drawn from by the seeding, so it is not needed past iteration 0.
+
+    ``engine``: where the classification and the subspace update run (an object with
+    ``classify(strategy, means, components, previous) -> (labels, stats)`` and ``update(labels,
+    k, m, previous_means, previous_components, previous_used) -> (means, components, used,
+    phi_raw)``, e.g. :class:`pyclrender.distributed.lpca.DaskEngine`); it must return what the
+    in-process calls below return, bit for bit. Seeding and empty-cluster re-seeding stay here.
     """
     k, m = n_clusters, n_components
     x_sq = np.einsum("ij,ij->i", X, X)
     if resume_from is not None:
         if resume_from.converged:
             return
-        yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, resume_from)
+        yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, resume_from, engine)
         return
     t0 = time.perf_counter()
     labels, _ = initial_partition(X, k, init, rng, sortmeans_reading, rt)
@@ -91,21 +98,27 @@ def lpca_iterations(X: np.ndarray, n_clusters: int, n_components: int, init: str
     start_means, _, _ = fit_subspaces(X, labels, k, 0)
     labels, n_re = _fix_empty(X, labels, start_means, zero, k)
     t0 = time.perf_counter()
-    means, comps, used, _ = fit_subspaces_warm(X, labels, k, m, previous_means=start_means)
+    if engine is None:
+        means, comps, used, _ = fit_subspaces_warm(X, labels, k, m, previous_means=start_means)
+        phi = objective_raw(X, labels, means, comps)
+    else:
+        means, comps, used, phi = engine.update(labels, k, m, start_means, None, None)
     pca_s = time.perf_counter() - t0
-    phi = objective_raw(X, labels, means, comps)
     state = IterationState(0, labels, means, comps, used, phi, None, seed_s, pca_s, len(X), n_re)
     yield state
-    yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, state)
+    yield from _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, state, engine)
 
 
-def _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, start: IterationState):
+def _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, start: IterationState, engine=None):
     """Classification rounds after ``start``: everything a round needs is in the state."""
     labels, means, comps, used, phi = (start.labels, start.means, start.components,
                                        start.n_components, start.phi_raw)
     for it in range(start.iteration + 1, max_iter + 1):
         t0 = time.perf_counter()
-        new, stats = classify(strategy, X, x_sq, means, comps, previous=labels, rt=rt)
+        if engine is None:
+            new, stats = classify(strategy, X, x_sq, means, comps, previous=labels, rt=rt)
+        else:
+            new, stats = engine.classify(strategy, means, comps, labels)
         classify_s = time.perf_counter() - t0
         new, n_re = _fix_empty(X, new, means, comps, k)
         n_changed = int(np.count_nonzero(new != labels))
@@ -116,9 +129,13 @@ def _iterate(X, x_sq, k, m, strategy, max_iter, tol, rt, start: IterationState):
         labels = new
         t0 = time.perf_counter()
         # warm-started from the previous bases (pca_warm.py: same subspaces within its tolerance)
-        means, comps, used, _ = fit_subspaces_warm(X, labels, k, m, means, comps, used)
+        phi_prev = phi
+        if engine is None:
+            means, comps, used, _ = fit_subspaces_warm(X, labels, k, m, means, comps, used)
+            phi = objective_raw(X, labels, means, comps)
+        else:
+            means, comps, used, phi = engine.update(labels, k, m, means, comps, used)
         pca_s = time.perf_counter() - t0
-        phi_prev, phi = phi, objective_raw(X, labels, means, comps)
         small_fall = phi_prev - phi <= tol * phi_prev
         yield IterationState(it, labels, means, comps, used, phi, stats, classify_s, pca_s,
                              n_changed, n_re, converged=bool(small_fall))

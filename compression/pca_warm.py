@@ -93,15 +93,18 @@ def fit_subspaces_warm(X: np.ndarray, labels: np.ndarray, n_clusters: int, n_com
     steps = 0
     with single_thread():                                      # thousands of small products
         for j in range(k):
-            steps += _update_cluster(Xs[bounds[j]:bounds[j + 1]], j, m, means, comps, used,
+            steps += update_cluster(Xs[bounds[j]:bounds[j + 1]], j, m, means, comps, used,
                                      previous_means, previous_components, previous_used, tol,
                                      max_steps, cold_steps)
     return means, comps, used, steps
 
 
-def _update_cluster(P, j, m, means, comps, used, previous_means, previous_components,
+def update_cluster(P, j, m, means, comps, used, previous_means, previous_components,
                     previous_used, tol, max_steps, cold_steps) -> int:
-    """Fill row j of means/comps/used from the cluster's rows P; returns the block steps."""
+    """Fill row j of means/comps/used from the cluster's rows P; returns the block steps.
+
+    One cluster's update, a function of its rows and its previous row j alone: the workers of
+    :mod:`pyclrender.distributed.lpca` call it on their clusters and get the same bytes."""
     if len(P) == 0:
         if previous_means is not None:
             means[j] = previous_means[j]

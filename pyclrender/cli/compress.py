@@ -11,7 +11,10 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..device import get_runtime
+from .scale import TaskLine, add_scale_options, cluster_from_args, wants_cluster
 
 
 def register(sub, add_device_option) -> None:
@@ -35,6 +38,7 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no per-iteration lines")
     add_device_option(p)
+    add_scale_options(p)
     p.set_defaults(run=run)
 
 
@@ -54,8 +58,10 @@ def run(args) -> int:
         data = load_transfer(src)
     except TransferFileError as exc:
         raise UsageError(str(exc)) from None
-    rt = get_runtime(args.device) if args.classify == "sortcluster" else None
+    scale = wants_cluster(args)
+    rt = get_runtime(args.device) if args.classify == "sortcluster" and not scale else None
     quiet = args.quiet or args.json
+    tasks = TaskLine()
 
     def on_iteration(state, row):
         if quiet:
@@ -63,20 +69,32 @@ def run(args) -> int:
         total = row["computed"] + row["skipped"]
         skipped = f"{row['skipped'] / total:6.1%}" if total else "   -  "
         print(f"compress iteration {state.iteration:3d}: phi {state.phi_raw:.6e}  skipped "
-              f"{skipped}  changed {state.n_changed:,}  {row['seconds']:.3f} s", file=sys.stderr,
-              flush=True)
+              f"{skipped}  changed {state.n_changed:,}  {row['seconds']:.3f} s {tasks.text}",
+              file=sys.stderr, flush=True)
 
     def log(text):  # resuming or discarding a partial run is worth saying even with --quiet
         print(text, file=sys.stderr, flush=True)
-    try:
-        path = compress_to_folder(data, out, args.clusters, args.components, init=args.init,
-                                  classify=args.classify, max_iter=args.max_iter, tol=args.tol,
-                                  seed=args.seed, rt=rt, on_iteration=on_iteration, log=log)
-    except ValueError as exc:
-        raise UsageError(f"{args.prt}: {exc}") from None
-    finally:
-        if rt is not None:
-            rt.close()
+    def compress(engine=None):
+        try:
+            return compress_to_folder(data, out, args.clusters, args.components, init=args.init,
+                                      classify=args.classify, max_iter=args.max_iter,
+                                      tol=args.tol, seed=args.seed, rt=rt,
+                                      on_iteration=on_iteration, log=log, engine=engine)
+        except ValueError as exc:
+            raise UsageError(f"{args.prt}: {exc}") from None
+    if scale:
+        from ..distributed.lpca import DaskEngine
+
+        with cluster_from_args(args, need_device=args.classify != "brute") as cluster:
+            path = compress(DaskEngine(cluster, data.path / "transfer.npy",
+                                       len(data.transfer), int(np.prod(data.transfer.shape[1:])),
+                                       tasks))
+    else:
+        try:
+            path = compress()
+        finally:
+            if rt is not None:
+                rt.close()
     meta = json.loads((path / "meta.json").read_text())
     total = meta["distances_computed"] + meta["distances_skipped"]
     summary = {"output": str(path), "prt": str(src), "vertices": meta["n_vertices"],

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..device import get_runtime
 from .progress import Progress
+from .scale import TaskLine, add_scale_options, cluster_from_args, wants_cluster
 
 
 def register(sub, add_device_option) -> None:
@@ -37,6 +38,7 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_device_option(p)
+    add_scale_options(p)
     p.set_defaults(run=run)
 
 
@@ -66,23 +68,36 @@ def run(args) -> int:
         mesh = load_prt_mesh(args.mesh)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    rt = get_runtime(args.device)
     quiet = args.quiet or args.json
     bar = Progress(f"precompute {Path(args.mesh).name}", 1, " vertex-passes", enabled=not quiet)
+    tasks = TaskLine()
 
     def progress(done, total):
         bar.total = float(total)
-        bar.update(done)
+        bar.update(done, tasks.text)
 
     def log(text):  # resuming or discarding a partial run is worth saying even with --quiet
         print(text, file=sys.stderr)
-    try:
-        path = precompute_to_folder(rt, mesh, spec, out, batch_vertices=args.batch_vertices,
-                                    progress=progress, log=log)
-    except TransferTooLarge as exc:
-        raise UsageError(str(exc)) from None
-    finally:
-        rt.close()
+    if wants_cluster(args):
+        from ..distributed.prt import DaskBlockExecutor
+
+        with cluster_from_args(args) as cluster:
+            try:
+                path = precompute_to_folder(None, mesh, spec, out,
+                                            batch_vertices=args.batch_vertices,
+                                            progress=progress, log=log,
+                                            executor=DaskBlockExecutor(cluster, tasks))
+            except TransferTooLarge as exc:
+                raise UsageError(str(exc)) from None
+    else:
+        rt = get_runtime(args.device)
+        try:
+            path = precompute_to_folder(rt, mesh, spec, out, batch_vertices=args.batch_vertices,
+                                        progress=progress, log=log)
+        except TransferTooLarge as exc:
+            raise UsageError(str(exc)) from None
+        finally:
+            rt.close()
     meta = json.loads((path / "meta.json").read_text())
     summary = {"output": str(path), "mesh": str(args.mesh), "vertices": mesh.n_vertices,
                "type": spec.kind, "order": spec.order, "coefficients": spec.n_coeffs,

@@ -159,7 +159,7 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
                        max_iter: int = 100, tol: float = 1e-6, seed: int = 0,
                        rt: Optional[Runtime] = None,
                        on_iteration: Optional[Callable[[IterationState, dict], None]] = None,
-                       log: Callable[[str], None] = lambda s: None) -> Path:
+                       log: Callable[[str], None] = lambda s: None, engine=None) -> Path:
     """Compress a loaded ``NAME.prt`` into the folder ``out`` (``NAME.cpca``) by LPCA.
 
     Parameters
@@ -175,6 +175,10 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
     on_iteration : callable(state, row), optional
         Called after each iteration is checkpointed; ``row`` has phi_raw, computed, skipped,
         seconds. Resumed iterations are not repeated.
+    engine : optional
+        Where classification and subspace updates run (``lpca_iterations``'s ``engine``, e.g.
+        Dask workers, :func:`pyclrender.distributed.lpca.dask_engine`); the bytes written are
+        the same as without. It also makes the final assignment (``engine.assign``).
     """
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
@@ -192,7 +196,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
     if state is None or not state.converged:
         t_it = time.perf_counter()
         for state in lpca_iterations(X, n_clusters, n_components, init, classify, max_iter, tol,
-                                     np.random.default_rng(seed), rt, resume_from=state):
+                                     np.random.default_rng(seed), rt, resume_from=state,
+                                     engine=engine):
             if state.iteration == 0 or state.n_changed:      # a no-change round repeats phi
                 progress["history"].append(state.phi_raw)
             st = state.stats
@@ -212,7 +217,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
             t_it = time.perf_counter()
     seconds = time.perf_counter() - t0
     # the estimator's last assignment (LPCA.fit): labels are the final model's nearest subspaces
-    labels = assign(X, state.means, state.components)
+    labels = assign(X, state.means, state.components) if engine is None else \
+        engine.assign(state.means, state.components)
     phi = state.phi_raw
     history = list(progress["history"])
     if np.any(labels != state.labels):
@@ -237,7 +243,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
                  "n_components_per_cluster": [int(u) for u in state.n_components],
                  "distances_computed": int(computed), "distances_skipped": int(skipped),
                  "iteration_rows": rows, "seconds_this_run": seconds,
-                 "device": rt.name if rt is not None else "numpy",
+                 "device": engine.device_name if engine is not None else
+                 rt.name if rt is not None else "numpy",
                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
     write_json(work / "meta.json", meta)
     for p in list(work.iterdir()):

@@ -88,10 +88,13 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
                          batch_vertices: Optional[int] = None,
                          progress: Optional[Callable[[int, int], None]] = None,
                          log: Callable[[str], None] = lambda s: None,
-                         disk_budget: Optional[int] = None) -> Path:
+                         disk_budget: Optional[int] = None, executor=None) -> Path:
     """Compute the transfer of ``mesh`` into the folder ``out`` (e.g. ``horse.prt``), resuming an
     interrupted run of the same job. Refuses (:class:`~.transfer.TransferTooLarge`) a job whose
-    arrays exceed the free disk space (or ``disk_budget`` bytes). Returns the folder."""
+    arrays exceed the free disk space (or ``disk_budget`` bytes). Returns the folder.
+
+    ``executor`` (a :class:`~.transfer.BlockExecutor`, e.g. Dask workers) computes the blocks
+    elsewhere; ``rt`` may then be None. The bytes written are the same either way."""
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
     if not parent.is_dir():
@@ -133,8 +136,10 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
         write_json(work / "progress.json", done)
 
     t0 = time.perf_counter()
+    if executor is not None and batch_vertices is None:
+        batch_vertices = executor.batch_vertices(spec, mesh.n_vertices)
     runner = TransferRunner(rt, mesh, spec, batch_vertices)
-    runner.run(arrays, done, checkpoint, progress)
+    runner.run(arrays, done, checkpoint, progress, executor=executor)
     arrays["transfer"].flush()
     seconds = time.perf_counter() - t0
     del arrays
@@ -147,7 +152,8 @@ def precompute_to_folder(rt: Runtime, mesh: PRTMesh, spec: TransferSpec, out,
     meta.update({"type": spec.kind, "order": spec.order, "n_coeffs": spec.n_coeffs,
                  "material": spec.material, "samples": spec.n_dirs, "bounces": spec.bounces,
                  "seed": int(spec.seed), "n_triangles": int(len(mesh.triangles)),
-                 "source": mesh.source, "device": rt.name,
+                 "source": mesh.source,
+                 "device": executor.device_name if executor is not None else rt.name,
                  "timings": {"seconds_this_run": seconds, "passes": runner.stats.seconds},
                  "rays_this_run": runner.stats.rays, "batch_vertices": runner.batch,
                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})

@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Dict, Optional
+from typing import Callable, Dict, Iterator, Optional, Protocol, Sequence
 
 import numpy as np
 import pyopencl as cl
@@ -121,7 +121,7 @@ class TransferRunner:
 
     Parameters
     ----------
-    rt : Runtime
+    rt : Runtime, or None for a driver whose blocks an executor computes elsewhere
     mesh : PRTMesh
     spec : TransferSpec
     batch_vertices : int, optional
@@ -135,6 +135,8 @@ class TransferRunner:
         self.rt, self.mesh, self.spec = rt, mesh, spec
         nv = mesh.n_vertices
         if batch_vertices is None:
+            if rt is None:
+                raise ValueError("batch_vertices is needed without a device (rt=None)")
             batch_vertices = batch_vertices_for(rt, spec, nv)
         if isinstance(batch_vertices, bool) or int(batch_vertices) != batch_vertices or \
                 batch_vertices < 1:
@@ -142,7 +144,7 @@ class TransferRunner:
         self.batch = int(batch_vertices)
         self.local_size = local_size
         fixed = nv * (12 + 12 + 4 * spec.n_coeffs * max(1, spec.bounces)) + len(mesh.triangles) * 60
-        if fixed > int(rt.device.global_mem_size) // 2:
+        if rt is not None and fixed > int(rt.device.global_mem_size) // 2:
             raise TransferTooLarge(f"mesh buffers need {fixed / 2**20:.1f} MiB, more than half of "
                                    f"{rt.name}'s memory")
         self.eps = np.float32(spec.offset * max(mesh.scale(), 1e-30))
@@ -152,6 +154,8 @@ class TransferRunner:
         self.defines = (f"PRT_LMAX={spec.lmax}",)
         self._bvh = None
         self._bufs: dict = {}
+        self._prev_key = None
+        self._d_prevs: list = []
         self.stats = RunStats()
 
     # -- device resources, made on first use ------------------------------------------------
@@ -267,53 +271,103 @@ class TransferRunner:
                 total += part  # in pass order, so a resumed run adds the same numbers the same way
         return total
 
+    # -- one block of one pass (the unit a worker of pyclrender.distributed computes) ----------
+    def compute_block(self, name: str, v0: int, m: int, prev: Sequence[np.ndarray],
+                      prev_key=None) -> tuple:
+        """Rows ``v0 .. v0 + m`` of pass ``name`` (launches of at most ``self.batch`` vertices)
+        and the rays they traced. ``prev`` are the earlier passes the pass reads (``d(b-1)`` for a
+        bounce, every ``d`` for the glossy ``transfer``), uploaded once while ``prev_key`` stays
+        the same. A vertex's values depend only on (seed, vertex, pass): any split gives the same
+        bytes."""
+        if m < 1 or v0 < 0 or v0 + m > self.mesh.n_vertices:
+            raise ValueError(f"block {v0}..{v0 + m} outside 0..{self.mesh.n_vertices}")
+        self._allocate()
+        if prev_key is None or prev_key != self._prev_key:
+            if name == "transfer":
+                self._d_prevs = [self._upload(f"prev{b}", a) for b, a in enumerate(prev)]
+            elif name != "d0":
+                self._d_prevs = [self._upload(f"prev{int(name[1:]) - 1}", prev[-1])]
+            self._prev_key = prev_key
+        rays0 = self.stats.rays
+        parts = []
+        for s in range(v0, v0 + m, self.batch):
+            n = min(self.batch, v0 + m - s)
+            if name == "transfer":
+                parts.append(self._glossy(s, n, self._d_prevs))
+            elif name == "d0":
+                parts.append(self._diffuse_direct(s, n))
+            else:
+                parts.append(self._diffuse_bounce(s, n, int(name[1:]), self._d_prevs[0]))
+        out = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        return out, self.stats.rays - rays0
+
     # -- the whole run ------------------------------------------------------------------------
     def run(self, arrays: Dict[str, np.ndarray], done: Optional[Dict[str, int]] = None,
             checkpoint: Optional[Callable[[str, int], None]] = None,
-            progress: Optional[Callable[[int, int], None]] = None) -> Dict[str, np.ndarray]:
+            progress: Optional[Callable[[int, int], None]] = None,
+            executor: Optional["BlockExecutor"] = None) -> Dict[str, np.ndarray]:
         """Fill ``arrays`` (shapes from :func:`array_shapes`; numpy arrays or memory maps).
 
         ``done[name]`` vertices of a pass already computed (a resumed run) are skipped;
-        ``checkpoint(name, n_done)`` is called after each batch is written; ``progress(done,
-        total)`` counts vertex-passes. For diffuse the result ``transfer`` is summed at the end.
+        ``checkpoint(name, n_done)`` is called when rows up to ``n_done`` are written; ``progress
+        (done, total)`` counts vertex-passes. For diffuse the result ``transfer`` is summed at the
+        end. ``executor`` computes the blocks elsewhere (:class:`BlockExecutor`, e.g. Dask workers
+        in :mod:`pyclrender.distributed.prt`); by default they are computed here, in order.
         """
         spec, nv = self.spec, self.mesh.n_vertices
         done = dict(done or {})
-        self._allocate()
         names = pass_names(spec)
         total_units = nv * len(names)
         finished = sum(min(done.get(n, 0), nv) for n in names)
         if progress:
             progress(finished, total_units)
+        if executor is None:
+            self._allocate()
+        self._prev_key = None                 # arrays of an earlier run may hold other values
         for name in names:
             start = min(done.get(name, 0), nv)
             if start >= nv:
                 continue
             t0 = time.perf_counter()
-            if name == "transfer":
-                d_prevs = [self._upload(f"prev{b}", arrays[f"d{b}"]) for b in range(spec.bounces)]
+            prev = [arrays[f"d{b}"] for b in range(spec.bounces)] if name == "transfer" else \
+                [arrays[f"d{int(name[1:]) - 1}"]] if name != "d0" else []
+            step = self.batch if executor is None else executor.block_vertices(self)
+            blocks = [(v0, min(step, nv - v0)) for v0 in range(start, nv, step)]
+            if executor is None:
+                results = ((v0, m) + self.compute_block(name, v0, m, prev, name)
+                           for v0, m in blocks)
             else:
-                b_index = int(name[1:])
-                d_prev = self._upload(f"prev{b_index - 1}", arrays[f"d{b_index - 1}"]) \
-                    if b_index else None
-            for v0 in range(start, nv, self.batch):
-                m = min(self.batch, nv - v0)
-                if name == "transfer":
-                    out = self._glossy(v0, m, d_prevs)
-                elif b_index == 0:
-                    out = self._diffuse_direct(v0, m)
-                else:
-                    out = self._diffuse_bounce(v0, m, b_index, d_prev)
+                results = executor.map_blocks(self, name, blocks, prev)
+            pending, front = {}, start       # blocks may finish out of order: the checkpoint
+            for v0, m, out, rays in results:  # only ever covers a contiguous prefix of rows
                 arrays[name][v0:v0 + m] = out
-                if checkpoint:
-                    checkpoint(name, v0 + m)
+                if executor is not None:
+                    self.stats.rays += rays
+                pending[v0] = m
                 finished += m
+                while front in pending:
+                    front += pending.pop(front)
+                    if checkpoint:
+                        checkpoint(name, front)
                 if progress:
                     progress(finished, total_units)
             self.stats.seconds[name] = self.stats.seconds.get(name, 0.0) + time.perf_counter() - t0
         if spec.kind == "diffuse":
             sum_passes(arrays, spec.bounces)
         return arrays
+
+
+class BlockExecutor(Protocol):
+    """Computes blocks of a pass somewhere else (the scale-out hook of :meth:`TransferRunner.run`).
+    """
+
+    def block_vertices(self, runner: TransferRunner) -> int:
+        """Vertices a block (a task) of ``runner``'s passes."""
+
+    def map_blocks(self, runner: TransferRunner, name: str, blocks: list,
+                   prev: Sequence[np.ndarray]) -> Iterator[tuple]:
+        """(v0, m, rows, rays) for every (v0, m) of ``blocks``, in any order; ``rows`` equal
+        ``runner.compute_block(name, v0, m, prev)[0]`` bit for bit."""
 
 
 def sum_passes(arrays: Dict[str, np.ndarray], bounces: int, chunk: int = 1 << 16) -> None:
