@@ -117,9 +117,12 @@ def _mesh(mesh):
 def precompute(mesh, output: PathLike, *, type: str = "diffuse", order: int = 5,
                material: Optional[str] = None, bounces: int = 0, samples: int = 1024,
                albedo: Optional[float] = None, specular: float = 0.8, shadowed: bool = True,
-               seed: int = 0, device=None):
+               seed: int = 0, device=None, client=None):
     """PRT transfer of ``mesh`` (a file path, a PRTMesh, or (vertices, triangles)) into the folder
     ``output`` (``NAME.prt``; an interrupted run resumes), as ``pyclrender precompute`` does.
+
+    ``client``: a ``distributed.Client``; the blocks of vertices then run on its workers, each
+    opening ``device`` (a spec string or None), and the bytes are the same.
 
     Returns the loaded :class:`~pyclrender.prt.storage.PRTData` (``.transfer`` memory-mapped).
     """
@@ -135,16 +138,33 @@ def precompute(mesh, output: PathLike, *, type: str = "diffuse", order: int = 5,
                         albedo=albedo if albedo is not None else (0.2 if glossy else 0.8),
                         specular=specular, seed=seed)
     m = _mesh(mesh)
+    if client is not None:
+        from .distributed import attach
+        from .distributed.prt import DaskBlockExecutor
+
+        executor = DaskBlockExecutor(attach(client, _spec_of(device)))
+        return load_transfer(precompute_to_folder(None, m, spec, out, executor=executor))
     with _runtime(device) as rt:
         path = precompute_to_folder(rt, m, spec, out)
     return load_transfer(path)
 
 
+def _spec_of(device) -> Optional[str]:
+    """The device spec workers open: a Runtime cannot travel, so it must be a string or None."""
+    if device is None or isinstance(device, str):
+        return device
+    raise ValueError(f"device={device!r}: with client=, give a device spec string (each worker "
+                     "opens its own device) or None")
+
+
 def compress(prt, output: PathLike, n_clusters: int, n_components: int, *,
              init: str = "sortmeans++", classify: str = "sortcluster", max_iter: int = 100,
-             tol: float = 1e-6, seed: int = 0, device=None):
+             tol: float = 1e-6, seed: int = 0, device=None, client=None):
     """LPCA of a ``NAME.prt`` (a path or the PRTData :func:`precompute` returned) into the
     folder ``output`` (``NAME.cpca``; resumable per iteration), as ``pyclrender compress``.
+
+    ``client``: a ``distributed.Client``; classification and subspace updates run on its
+    workers, which read the ``.prt``'s transfer from its path (it must be one they can see).
 
     Returns the loaded :class:`~pyclrender.prt.compressed.CompressedData`.
     """
@@ -155,7 +175,17 @@ def compress(prt, output: PathLike, n_clusters: int, n_components: int, *,
     if out.suffix != ".cpca":
         raise ValueError(f"output {output}: must be a folder named NAME.cpca")
     data = prt if hasattr(prt, "transfer") else load_transfer(prt)
-    if classify == "sortcluster":
+    if client is not None:
+        from .distributed import attach
+        from .distributed.lpca import DaskEngine
+
+        cluster = attach(client, _spec_of(device), need_device=classify != "brute")
+        engine = DaskEngine(cluster, Path(data.path) / "transfer.npy", len(data.transfer),
+                            int(np.prod(data.transfer.shape[1:])))
+        path = compress_to_folder(data, out, n_clusters, n_components, init=init,
+                                  classify=classify, max_iter=max_iter, tol=tol, seed=seed,
+                                  engine=engine)
+    elif classify == "sortcluster":
         with _runtime(device) as rt:
             path = compress_to_folder(data, out, n_clusters, n_components, init=init,
                                       classify=classify, max_iter=max_iter, tol=tol, seed=seed,

@@ -16,6 +16,9 @@ def add_scale_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the workers of a running Dask scheduler (tcp://HOST:8786); "
                         "each worker opens --device (or its own PYOPENCL_CTX)")
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="with --workers/--scheduler: seconds to reach the scheduler and see a "
+                        "worker before giving up (default 10)")
 
 
 def wants_cluster(args) -> bool:
@@ -49,7 +52,7 @@ def cluster_from_args(args, need_device: bool = True) -> Iterator[Optional[objec
         raise UsageError(str(exc)) from None
     try:
         with connect(args.workers, args.scheduler, device=args.device, need_device=need_device,
-                     log=lambda s: print(s, file=sys.stderr, flush=True)) as cluster:
+                     timeout=args.connect_timeout, log=lambda s: print(s, file=sys.stderr, flush=True)) as cluster:
             yield cluster
     except DistributedError as exc:
         raise UsageError(str(exc)) from None

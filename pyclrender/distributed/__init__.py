@@ -5,6 +5,6 @@ is a pure function of its inputs and the driver assembles results in a fixed ord
 
 Needs the ``dask`` extra (``pip install "pyclrender[dask]"``); nothing else imports this package.
 """
-from .cluster import DASK_HINT, DistributedError, connect, dask_available
+from .cluster import DASK_HINT, Cluster, DistributedError, attach, connect, dask_available
 
-__all__ = ["DASK_HINT", "DistributedError", "connect", "dask_available"]
+__all__ = ["DASK_HINT", "Cluster", "DistributedError", "attach", "connect", "dask_available"]

@@ -2,7 +2,7 @@
 as they finish, with progress across workers (tasks done, rate).
 
 A block is any picklable description of a unit (rows of a PRT pass, a shard of LPCA data, a group
-of clusters); ``shared`` arguments are sent to the workers once (``scatter``), not per task. The
+of clusters); ``shared`` arguments are sent to the workers once (:func:`share`), not per task. The
 caller places each result by its block, so the order of completion never reaches the output. A
 task whose worker dies is run again elsewhere by Dask (up to ``distributed.scheduler.
 allowed-failures`` times); since a task is a pure function of its block and the shared inputs,
@@ -11,6 +11,7 @@ the rerun gives the same bytes.
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Callable, Iterator, Optional, Sequence
 
 from .cluster import DistributedError
@@ -38,9 +39,17 @@ class Progress:
             self.callback(self.done, self.total, self.done / max(now - self.t0, 1e-9))
 
 
-def scatter_once(client, value):
-    """``value`` on every worker, once; pass the returned future to tasks."""
-    return client.scatter(value, broadcast=True, hash=False)
+def _hold(value):
+    return value
+
+
+def share(client, value):
+    """``value`` on the cluster once, as the result of a task that holds it; pass the returned
+    future to tasks, and workers fetch it from each other. Unlike ``client.scatter``, it survives
+    the death of the worker holding it: the scheduler keeps the task and runs it again elsewhere."""
+    with warnings.catch_warnings():          # "large object in task graph": sent once, on purpose
+        warnings.simplefilter("ignore", UserWarning)
+        return client.submit(_hold, value, pure=False)
 
 
 def map_blocks(client, fn: Callable, blocks: Sequence, *shared,
@@ -48,7 +57,7 @@ def map_blocks(client, fn: Callable, blocks: Sequence, *shared,
                on_result: Optional[Callable] = None) -> Iterator[tuple]:
     """(block, fn(block, *shared)) for every block, in the order they finish.
 
-    ``shared`` may hold futures from :func:`scatter_once`; Dask resolves them on the worker.
+    ``shared`` may hold futures from :func:`share`; Dask resolves them on the worker.
     A task that fails raises here, as :class:`DistributedError` when its workers kept dying.
     """
     from distributed import as_completed

@@ -87,6 +87,24 @@ def _check_workers(client, device, need_device: bool, timeout: float) -> tuple:
     return len(status), ", ".join(names) if names else "numpy"
 
 
+def attach(client, device=None, need_device: bool = True, timeout: float = CONNECT_TIMEOUT,
+           log: Callable[[str], None] = lambda s: None, local: bool = False) -> Cluster:
+    """A :class:`Cluster` for a ``distributed.Client`` the caller made and keeps (the Python
+    API's ``client=``): its workers get the device plugin and are checked as :func:`connect`
+    does."""
+    require_dask()
+    from distributed import Client
+
+    if not isinstance(client, Client):
+        raise DistributedError(f"client={client!r}: expected a distributed.Client")
+    n, names = _check_workers(client, device, need_device, timeout)
+    link = getattr(client, "dashboard_link", None) if \
+        "dashboard" in client.scheduler_info().get("services", {}) else None
+    log(f"dask: {n} worker{'s' if n != 1 else ''} on {names}"
+        + (f"; dashboard {link}" if link else ""))
+    return Cluster(client, n, names, link, local)
+
+
 @contextmanager
 def connect(workers: Optional[int] = None, scheduler: Optional[str] = None, device=None,
             need_device: bool = True, timeout: float = CONNECT_TIMEOUT,
@@ -129,13 +147,8 @@ def connect(workers: Optional[int] = None, scheduler: Optional[str] = None, devi
                 client = Client(scheduler, timeout=timeout)
             except (OSError, TimeoutError, ValueError, TypeError) as exc:
                 raise DistributedError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
-                                       f"in {timeout:g} s ({type(exc).__name__}: {exc})") from None
-        n, names = _check_workers(client, device, need_device, timeout)
-        link = getattr(client, "dashboard_link", None) if \
-            "dashboard" in client.scheduler_info().get("services", {}) else None
-        log(f"dask: {n} worker{'s' if n != 1 else ''} on {names}"
-            + (f"; dashboard {link}" if link else ""))
-        yield Cluster(client, n, names, link, cluster is not None)
+                                       f"({type(exc).__name__}: {exc})") from None
+        yield attach(client, device, need_device, timeout, log, local=cluster is not None)
     finally:
         if client is not None:
             client.close()

@@ -31,7 +31,7 @@ from ..compression.blas import single_thread
 from ..compression.classify import ClassifyStats, classify, classify_brute
 from ..compression.distance import residuals_sq
 from ..compression.pca_warm import update_cluster
-from .blocks import Progress, map_blocks, scatter_once
+from .blocks import Progress, map_blocks, share
 from .cluster import Cluster
 
 SHARDS_PER_WORKER = 2         # classification shards: enough to balance, few to keep resident
@@ -137,8 +137,8 @@ class DaskEngine:
     def classify(self, strategy: str, means: np.ndarray, components: np.ndarray,
                  previous: np.ndarray) -> tuple:
         """Labels of all rows and the summed :class:`ClassifyStats` (the map step)."""
-        model = scatter_once(self.client, (means, components))
-        prev = None if previous is None else scatter_once(self.client, np.asarray(previous))
+        model = share(self.client, (means, components))
+        prev = None if previous is None else share(self.client, np.asarray(previous))
         res = self._run(_classify_task, self.shards, self.path, self.n_rows, strategy, model,
                         prev, strategy != "brute")
         labels = np.concatenate([res[s][0] for s in self.shards]).astype(np.int64)
@@ -155,7 +155,7 @@ class DaskEngine:
 
     def assign(self, means: np.ndarray, components: np.ndarray) -> np.ndarray:
         """Brute-force nearest subspaces of all rows (the estimator's last assignment)."""
-        model = scatter_once(self.client, (means, components))
+        model = share(self.client, (means, components))
         res = self._run(_assign_task, self.shards, self.path, self.n_rows, model)
         return np.concatenate([res[s] for s in self.shards]).astype(np.int64)
 
@@ -174,9 +174,9 @@ class DaskEngine:
         labels = np.asarray(labels, dtype=np.int64)
         order = np.argsort(labels, kind="stable")
         bounds = np.searchsorted(labels[order], np.arange(k + 1))
-        model = scatter_once(self.client, (previous_means, previous_components, previous_used))
-        order_f = scatter_once(self.client, order)
-        bounds_f = scatter_once(self.client, bounds)
+        model = share(self.client, (previous_means, previous_components, previous_used))
+        order_f = share(self.client, order)
+        bounds_f = share(self.client, bounds)
         groups = self.groups(np.diff(bounds))
         res = self._run(_update_task, groups, self.path, self.n_rows, m, model, order_f, bounds_f)
         means, comps = np.zeros((k, self.dim)), np.zeros((k, m, self.dim))

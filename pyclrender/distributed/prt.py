@@ -4,7 +4,7 @@
 ``executor``): the driver keeps the ``NAME.prt.partial`` folder, its checkpoint and the resume logic
 of :func:`pyclrender.prt.storage.precompute_to_folder` unchanged, and writes each block's rows where
 they belong as they come back. The mesh goes to every worker once per job and the earlier passes a
-pass reads once per pass (``scatter``), never per task. A worker keeps one
+pass reads once per pass (:func:`.blocks.share`), never per task. A worker keeps one
 :class:`~pyclrender.prt.transfer.TransferRunner` per job (its BVH, buffers and built programs).
 A vertex's values depend only on (seed, vertex, pass), so the bytes do not depend on the blocks,
 on which worker ran them or on how often a block was run.
@@ -20,7 +20,7 @@ import numpy as np
 from ..prt.mesh import PRTMesh
 from ..prt.spec import TransferSpec
 from ..prt.transfer import TransferRunner, batch_vertices_for
-from .blocks import Progress, map_blocks, scatter_once
+from .blocks import Progress, map_blocks, share
 from .cluster import Cluster
 
 BLOCKS_PER_WORKER = 6        # enough tasks a pass to balance the load and to lose little to a crash
@@ -68,8 +68,8 @@ class DaskBlockExecutor:
                    prev: Sequence[np.ndarray]) -> Iterator[tuple]:
         digest = runner.mesh.digest()
         if self._mesh is None or self._mesh[0] != digest:
-            self._mesh = (digest, scatter_once(self.client, runner.mesh))
-        prev_f = [scatter_once(self.client, np.array(a, np.float32)) for a in prev]
+            self._mesh = (digest, share(self.client, runner.mesh))
+        prev_f = [share(self.client, np.array(a, np.float32)) for a in prev]
         token = uuid.uuid4().hex      # a new upload on the workers for every pass's inputs
         try:
             for (v0, m), (out, rays) in map_blocks(

@@ -23,6 +23,10 @@ def open_device(device, need_device: bool = True) -> None:
     from ..device import get_runtime
 
     with DEVICE_LOCK:
+        if _STATE["rt"] is not None and device != _STATE["device"]:   # another job's choice
+            _CACHE.clear()                  # runners and resident data belong to the old one
+            _STATE["rt"].close()
+            _STATE["rt"] = None
         _STATE.update(device=device, need=need_device)
         if _STATE["rt"] is not None or not need_device:
             _STATE["error"] = None
