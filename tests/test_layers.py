@@ -29,6 +29,7 @@ WITHIN = {
     ("__main__", "cli"), ("cli", "(root)"), ("(root)", "api"),
     ("benchmarks", "glossy"),               # bench glossy composes images as render does
     ("benchmarks", "relight"),              # bench relight times the relighting session
+    ("benchmarks", "distributed"),          # bench scale times the Dask workers
     ("cache", "integrators"),               # caches fill records by the integrators' kernels
     ("prt", "compression"),                 # compress runs LPCA
     ("scenes", "scene"),                    # built-in scenes are made with the scene builder

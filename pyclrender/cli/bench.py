@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from ..device import get_runtime
@@ -78,6 +79,8 @@ def register(sub, add_device_option) -> None:
     e.add_argument("--json", action="store_true")
     e.set_defaults(run=run_relight)
 
+    add_scale_parser(bsub, add_device_option)
+
     c = bsub.add_parser("lpca", help="SortCluster-LPCA vs brute force, and seeding")
     add_device_option(c)
     c.add_argument("--clusters", type=int, default=32, help="k (default 32)")
@@ -99,6 +102,58 @@ def register(sub, add_device_option) -> None:
     c.add_argument("--out", metavar="DIR", help="write DIR/lpca.csv and DIR/seeding.csv")
     c.add_argument("--json", action="store_true")
     c.set_defaults(run=run_lpca)
+
+
+def add_scale_parser(bsub, add_device_option) -> None:
+    s = bsub.add_parser("scale", help="the horse's glossy precompute and an LPCA fit on 1 and 2 "
+                                      "Dask workers against the plain run (needs the dask extra)")
+    add_device_option(s)
+    s.add_argument("--mesh", help="mesh file (default: ../shared/data/meshes/horse.ply)")
+    s.add_argument("--workers", default="1,2", help="worker counts, comma-separated (default 1,2)")
+    s.add_argument("--cores", type=int, default=1,
+                   help="PoCL threads of each worker and of the plain run (default 1)")
+    s.add_argument("--order", type=int, default=5, help="SH order of the glossy transfer")
+    s.add_argument("--samples", type=int, default=256, help="directions a vertex (default 256)")
+    s.add_argument("--clusters", type=int, default=128, help="LPCA k (default 128)")
+    s.add_argument("--components", type=int, default=8, help="LPCA n (default 8)")
+    s.add_argument("--iters", type=int, default=8, help="LPCA iterations (default 8, tol 0)")
+    s.add_argument("--init", default="random", help="LPCA seeding (default random: the seeding "
+                                                    "runs on the driver alone)")
+    s.add_argument("--out", metavar="DIR", help="write DIR/scale.csv")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(run=run_scale)
+
+
+def run_scale(args) -> int:
+    import tempfile
+
+    from ..benchmarks.scale import COLUMNS, bench_scale
+    from ..distributed.cluster import DistributedError, require_dask
+    from . import UsageError
+    try:
+        require_dask("bench scale")
+    except DistributedError as exc:
+        raise UsageError(str(exc)) from None
+    try:
+        workers = [int(w) for w in args.workers.split(",")]
+    except ValueError:
+        raise UsageError(f"--workers {args.workers!r}: expected counts like 1,2") from None
+    if 1 not in workers or min(workers) < 1:
+        raise UsageError(f"--workers {args.workers}: counts >= 1, including 1 (the speedup's "
+                         "base)")
+    _positive(cores=args.cores, order=args.order, samples=args.samples, clusters=args.clusters,
+              components=args.components, iters=args.iters)
+    mesh = Path(args.mesh) if args.mesh else default_mesh()
+    if mesh is None or not mesh.is_file():
+        raise UsageError(f"mesh {args.mesh or 'horse.ply'} not found: pass --mesh FILE (the "
+                         "default is ../shared/data/meshes/horse.ply from the project root)")
+    with tempfile.TemporaryDirectory(prefix="pyclrender-scale-") as work:
+        rows = bench_scale(mesh, Path(work), workers, order=args.order, samples=args.samples,
+                           clusters=args.clusters, components=args.components, iters=args.iters,
+                           init=args.init, cores=args.cores, device=args.device,
+                           progress=lambda s: print(s, file=sys.stderr, flush=True))
+    return _report(rows, COLUMNS, args, "scale", f"scale-out on Dask ({mesh.name}; bytes "
+                                                 "identical across runs)")
 
 
 def shared_data(*parts: str):

@@ -46,9 +46,10 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def worker_env(n_workers: int) -> dict:
-    """Environment of a local worker: its share of the cores for PoCL, one BLAS thread."""
-    share = str(max(1, cores() // n_workers))
+def worker_env(n_workers: int, cores_per_worker: Optional[int] = None) -> dict:
+    """Environment of a local worker: its share of the cores for PoCL (or ``cores_per_worker``),
+    one BLAS thread."""
+    share = str(cores_per_worker or max(1, cores() // n_workers))
     return {"POCL_MAX_PTHREAD_COUNT": share, "POCL_CPU_MAX_CU_COUNT": share,
             "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -108,7 +109,8 @@ def attach(client, device=None, need_device: bool = True, timeout: float = CONNE
 @contextmanager
 def connect(workers: Optional[int] = None, scheduler: Optional[str] = None, device=None,
             need_device: bool = True, timeout: float = CONNECT_TIMEOUT,
-            log: Callable[[str], None] = lambda s: None) -> Iterator[Cluster]:
+            log: Callable[[str], None] = lambda s: None,
+            cores_per_worker: Optional[int] = None) -> Iterator[Cluster]:
     """A :class:`Cluster` for ``workers`` local processes or the scheduler at ``scheduler``.
 
     Parameters
@@ -122,6 +124,8 @@ def connect(workers: Optional[int] = None, scheduler: Optional[str] = None, devi
         else a GPU, else PoCL).
     need_device : bool
         False for work without OpenCL (brute-force LPCA): a worker without a device is fine.
+    cores_per_worker : int, optional
+        PoCL threads of a local worker (default: the cores divided among the workers).
     """
     require_dask()
     if (workers is None) == (scheduler is None):
@@ -136,7 +140,7 @@ def connect(workers: Optional[int] = None, scheduler: Optional[str] = None, devi
         if workers is not None:
             try:
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", env=worker_env(workers),
+                                       dashboard_address=":0", env=worker_env(workers, cores_per_worker),
                                        silence_logs=logging.ERROR)
             except Exception as exc:      # noqa: BLE001 - Nanny failures come as many types
                 raise DistributedError(f"cannot start {workers} local Dask workers: "
