@@ -25,6 +25,8 @@ Seeding (SortMeans++, k-means++) and the rare re-seeding of an empty cluster sta
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from ..compression.blas import single_thread
@@ -37,17 +39,28 @@ from .cluster import Cluster
 SHARDS_PER_WORKER = 2         # classification shards: enough to balance, few to keep resident
 
 
-def _rows(path: str, n_rows: int):
+def file_stamp(path) -> tuple:
+    """(path, size, mtime): the key of a file's contents in the workers' caches, so a file
+    written again at the same path is read again (inodes differ between NFS clients; these do
+    not)."""
+    st = os.stat(path)
+    return str(path), st.st_size, st.st_mtime_ns
+
+
+def _rows(src: tuple, n_rows: int):
     """The memory-mapped transfer as (V, D) float32 rows (read-only), opened once a process."""
     from .worker import cached
 
     def open_():
-        a = np.load(path, mmap_mode="r")
+        if file_stamp(src[0]) != src:
+            raise RuntimeError(f"{src[0]}: changed while the LPCA ran (or another file is at "
+                               "that path on this worker)")
+        a = np.load(src[0], mmap_mode="r")
         return a.reshape(n_rows, -1)
-    return cached(("lpca-mmap", path, n_rows), open_)
+    return cached(("lpca-mmap", src, n_rows), open_)
 
 
-def _shard(path: str, n_rows: int, s0: int, s1: int) -> tuple:
+def _shard(path: tuple, n_rows: int, s0: int, s1: int) -> tuple:
     """Rows s0..s1 as float64 with their squared norms, kept in the process (so the device keeps
     its copy too: :class:`~pyclrender.compression.classify_device.ResidentData`)."""
     from .worker import cached
@@ -58,7 +71,7 @@ def _shard(path: str, n_rows: int, s0: int, s1: int) -> tuple:
     return cached(("lpca-shard", path, n_rows, s0, s1), load)
 
 
-def _classify_task(shard: tuple, path: str, n_rows: int, strategy: str, model: tuple,
+def _classify_task(shard: tuple, path: tuple, n_rows: int, strategy: str, model: tuple,
                    previous: np.ndarray, use_device: bool) -> tuple:
     from .worker import DEVICE_LOCK, runtime
     s0, s1 = shard
@@ -72,14 +85,14 @@ def _classify_task(shard: tuple, path: str, n_rows: int, strategy: str, model: t
     return labels, counts, stats
 
 
-def _assign_task(shard: tuple, path: str, n_rows: int, model: tuple) -> np.ndarray:
+def _assign_task(shard: tuple, path: tuple, n_rows: int, model: tuple) -> np.ndarray:
     s0, s1 = shard
     X, x_sq = _shard(path, n_rows, s0, s1)
     means, comps = model
     return classify_brute(X, x_sq, means, comps)[0]
 
 
-def _update_task(group: tuple, path: str, n_rows: int, m: int, model: tuple,
+def _update_task(group: tuple, path: tuple, n_rows: int, m: int, model: tuple,
                  order: np.ndarray, bounds: np.ndarray) -> tuple:
     """Clusters j0..j1 of the new labels: means, bases, counts used, and every member's squared
     residual (rows in ``order[bounds[j0]:bounds[j1]]``'s order)."""
@@ -121,7 +134,8 @@ class DaskEngine:
 
     def __init__(self, cluster: Cluster, transfer_path, n_rows: int, dim: int, progress=None):
         self.cluster, self.client = cluster, cluster.client
-        self.path, self.n_rows, self.dim = str(transfer_path), int(n_rows), int(dim)
+        self.path = file_stamp(transfer_path)      # what the workers open, and its identity
+        self.n_rows, self.dim = int(n_rows), int(dim)
         self.device_name = f"{cluster.n_workers} Dask workers ({cluster.device_name})"
         self.progress = Progress(progress)
         n_shards = max(1, min(self.n_rows, SHARDS_PER_WORKER * cluster.n_workers))

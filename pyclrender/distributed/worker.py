@@ -66,6 +66,33 @@ def cached(key: tuple, make: Callable[[], object]):
         return value
 
 
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3       # glibc's mallopt parameters (malloc.h)
+
+
+def tune_malloc(mmap_threshold: int = 32 << 20, trim_threshold: int = 64 << 20) -> bool:
+    """Undo Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` for this process (glibc only).
+
+    Dask's nanny sets it so that workers hand freed memory back to the system; setting it also
+    turns off glibc's adaptive mmap threshold, so every temporary above 128 kB (the per-cluster
+    products of the LPCA update, the launch buffers of a PRT block) becomes an mmap, page faults
+    and an munmap: measured on the horse's order-4 transfer, the LPCA update took twice the CPU
+    time in a worker as in a plain process. These values are where glibc's adaptive thresholds
+    settle on 64-bit (mmap threshold at most 32 MiB, trim twice that). Returns whether applied.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        if libc is None or not hasattr(libc, "mallopt"):
+            return False
+        return bool(libc.mallopt(M_MMAP_THRESHOLD, mmap_threshold)) and \
+            bool(libc.mallopt(M_TRIM_THRESHOLD, trim_threshold))
+    except OSError:
+        return False
+
+
 class DevicePlugin(WorkerPlugin):
     """Opens the worker's device when it starts (and again in a worker restarted by its nanny)."""
 
@@ -73,4 +100,5 @@ class DevicePlugin(WorkerPlugin):
         self.device, self.need_device = device, need_device
 
     def setup(self, worker) -> None:
+        tune_malloc()
         open_device(self.device, self.need_device)
