@@ -116,7 +116,7 @@ def _rows(stage: str, plain: dict, runs: dict) -> list:
 
 
 def bench_scale(mesh, work: Path, workers: Sequence[int] = (1, 2), order: int = 5,
-                samples: int = 256, clusters: int = 128, components: int = 8, iters: int = 8,
+                samples: int = 1024, clusters: int = 128, components: int = 8, iters: int = 8,
                 init: str = "random", cores: int = 1, device=None,
                 progress: Callable[[str], None] = lambda s: None) -> list:
     """Rows of :data:`COLUMNS` for the glossy precompute of ``mesh`` (Phong 20, order ``order``,

@@ -113,7 +113,7 @@ def add_scale_parser(bsub, add_device_option) -> None:
     s.add_argument("--cores", type=int, default=1,
                    help="PoCL threads of each worker and of the plain run (default 1)")
     s.add_argument("--order", type=int, default=5, help="SH order of the glossy transfer")
-    s.add_argument("--samples", type=int, default=256, help="directions a vertex (default 256)")
+    s.add_argument("--samples", type=int, default=1024, help="directions a vertex (default 1024)")
     s.add_argument("--clusters", type=int, default=128, help="LPCA k (default 128)")
     s.add_argument("--components", type=int, default=8, help="LPCA n (default 8)")
     s.add_argument("--iters", type=int, default=8, help="LPCA iterations (default 8, tol 0)")
