@@ -92,6 +92,15 @@ def _assign_task(shard: tuple, path: tuple, n_rows: int, model: tuple) -> np.nda
     return classify_brute(X, x_sq, means, comps)[0]
 
 
+def _coefficients_task(shard: tuple, path: tuple, n_rows: int, model: tuple,
+                       labels: np.ndarray) -> np.ndarray:
+    s0, s1 = shard
+    X, _ = _shard(path, n_rows, s0, s1)
+    means, comps = model
+    lab = labels[s0:s1]
+    return np.einsum("vld,vd->vl", comps[lab], X - means[lab])   # as compress_to_folder's
+
+
 def _update_task(group: tuple, path: tuple, n_rows: int, m: int, model: tuple,
                  order: np.ndarray, bounds: np.ndarray) -> tuple:
     """Clusters j0..j1 of the new labels: means, bases, counts used, and every member's squared
@@ -172,6 +181,14 @@ class DaskEngine:
         model = share(self.client, (means, components))
         res = self._run(_assign_task, self.shards, self.path, self.n_rows, model)
         return np.concatenate([res[s] for s in self.shards]).astype(np.int64)
+
+    def coefficients(self, means: np.ndarray, components: np.ndarray,
+                     labels: np.ndarray) -> np.ndarray:
+        """Every row's coordinates in its cluster's subspace (V, n), float64."""
+        model = share(self.client, (means, components))
+        lab = share(self.client, np.asarray(labels))
+        res = self._run(_coefficients_task, self.shards, self.path, self.n_rows, model, lab)
+        return np.concatenate([res[s] for s in self.shards])
 
     def groups(self, counts: np.ndarray) -> list:
         """Contiguous cluster ranges of about equal rows, a few a worker."""

@@ -178,7 +178,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
     engine : optional
         Where classification and subspace updates run (``lpca_iterations``'s ``engine``, e.g.
         Dask workers, :func:`pyclrender.distributed.lpca.dask_engine`); the bytes written are
-        the same as without. It also makes the final assignment (``engine.assign``).
+        the same as without. It also makes the final assignment and the coefficients
+        (``engine.assign``, ``engine.coefficients``).
     """
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
@@ -224,7 +225,8 @@ def compress_to_folder(data: PRTData, out, n_clusters: int, n_components: int,
     if np.any(labels != state.labels):
         phi = objective_raw(X, labels, state.means, state.components)
         history.append(phi)
-    coefs = np.einsum("vld,vd->vl", state.components[labels], X - state.means[labels])
+    coefs = np.einsum("vld,vd->vl", state.components[labels], X - state.means[labels]) \
+        if engine is None else engine.coefficients(state.means, state.components, labels)
     final = {"labels": labels.astype(np.int32), "means": state.means.astype(np.float32),
              "components": state.components.astype(np.float32),
              "coefficients": coefs.astype(np.float32)}
