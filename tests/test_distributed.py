@@ -173,3 +173,18 @@ def test_cli_workers_and_errors(cluster, plain, tmp_path, monkeypatch, capsys):
     rc = compress.main([str(plain[0]), "-k", "6", "-n", "3", "-o", str(tmp_path / "n.cpca"),
                         "--workers", "2"])
     assert rc == 2 and 'pip install "pyclrender[dask]"' in capsys.readouterr().err
+
+
+def test_bench_scale_rows_and_bad_options(capsys):
+    """speedup = seconds(1 worker) / seconds(N); overhead = (N seconds - plain) / plain."""
+    from pyclrender.benchmarks.scale import COLUMNS, _rows
+    from pyclrender.cli import main
+
+    rows = _rows("lpca", {"seconds": 10.0}, {1: {"seconds": 11.0}, 2: {"seconds": 5.5}})
+    assert [r["workers"] for r in rows] == [0, 1, 2]
+    assert set().union(*rows) <= set(COLUMNS)
+    assert rows[1]["speedup"] == 1.0 and rows[2]["speedup"] == 2.0
+    assert rows[1]["overhead_fraction"] == pytest.approx(0.1)
+    assert rows[2]["overhead_fraction"] == pytest.approx(0.1)
+    assert main(["bench", "scale", "--workers", "2"]) == 2
+    assert "including 1" in capsys.readouterr().err
