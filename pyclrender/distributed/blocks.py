@@ -54,16 +54,23 @@ def share(client, value):
 
 def map_blocks(client, fn: Callable, blocks: Sequence, *shared,
                progress: Optional[Progress] = None,
-               on_result: Optional[Callable] = None) -> Iterator[tuple]:
+               prefer: Optional[Sequence[str]] = None) -> Iterator[tuple]:
     """(block, fn(block, *shared)) for every block, in the order they finish.
 
     ``shared`` may hold futures from :func:`share`; Dask resolves them on the worker.
+    ``prefer``: worker addresses; block i goes preferably to ``prefer[i % len(prefer)]`` (a
+    worker that keeps that block's data from the last round), else to any worker.
     A task that fails raises here, as :class:`DistributedError` when its workers kept dying.
     """
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
-    futures = {client.submit(fn, b, *shared, pure=False): b for b in blocks}
+    def submit(i, b):
+        if not prefer:
+            return client.submit(fn, b, *shared, pure=False)
+        return client.submit(fn, b, *shared, pure=False, workers=[prefer[i % len(prefer)]],
+                             allow_other_workers=True)
+    futures = {submit(i, b): b for i, b in enumerate(blocks)}
     if progress is not None:
         progress.add(len(futures))
     try:

@@ -150,10 +150,19 @@ class DaskEngine:
         n_shards = max(1, min(self.n_rows, SHARDS_PER_WORKER * cluster.n_workers))
         edges = np.linspace(0, self.n_rows, n_shards + 1).round().astype(int)
         self.shards = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+        self._workers = None
 
-    def _run(self, fn, blocks, *shared) -> dict:
+    def _run(self, fn, blocks, *shared, pinned: bool = False) -> dict:
+        """{block: result}; ``pinned``: shard i preferably on the same worker every round, where
+        its rows are resident (host and device)."""
+        prefer = None
+        if pinned:
+            if self._workers is None:
+                self._workers = sorted(self.client.scheduler_info()["workers"])
+            prefer = self._workers
         try:
-            return dict(map_blocks(self.client, fn, blocks, *shared, progress=self.progress))
+            return dict(map_blocks(self.client, fn, blocks, *shared, progress=self.progress,
+                                   prefer=prefer))
         finally:
             self.progress.tick(final=True)
 
@@ -163,7 +172,7 @@ class DaskEngine:
         model = share(self.client, (means, components))
         prev = None if previous is None else share(self.client, np.asarray(previous))
         res = self._run(_classify_task, self.shards, self.path, self.n_rows, strategy, model,
-                        prev, strategy != "brute")
+                        prev, strategy != "brute", pinned=True)
         labels = np.concatenate([res[s][0] for s in self.shards]).astype(np.int64)
         stats = ClassifyStats()
         for s in self.shards:                         # fixed order: the same integers anyway
@@ -179,7 +188,7 @@ class DaskEngine:
     def assign(self, means: np.ndarray, components: np.ndarray) -> np.ndarray:
         """Brute-force nearest subspaces of all rows (the estimator's last assignment)."""
         model = share(self.client, (means, components))
-        res = self._run(_assign_task, self.shards, self.path, self.n_rows, model)
+        res = self._run(_assign_task, self.shards, self.path, self.n_rows, model, pinned=True)
         return np.concatenate([res[s] for s in self.shards]).astype(np.int64)
 
     def coefficients(self, means: np.ndarray, components: np.ndarray,
@@ -187,7 +196,8 @@ class DaskEngine:
         """Every row's coordinates in its cluster's subspace (V, n), float64."""
         model = share(self.client, (means, components))
         lab = share(self.client, np.asarray(labels))
-        res = self._run(_coefficients_task, self.shards, self.path, self.n_rows, model, lab)
+        res = self._run(_coefficients_task, self.shards, self.path, self.n_rows, model, lab,
+                        pinned=True)
         return np.concatenate([res[s] for s in self.shards])
 
     def groups(self, counts: np.ndarray) -> list:

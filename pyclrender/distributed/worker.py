@@ -15,7 +15,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 DEVICE_LOCK = threading.RLock()
 _STATE = {"device": None, "need": True, "rt": None, "error": None}
 _CACHE: "OrderedDict[tuple, object]" = OrderedDict()
-CACHE_ENTRIES = 8       # a few jobs' worth: a long-lived worker serves job after job
+CACHE_ENTRIES = 16      # a few jobs' worth: a long-lived worker serves job after job
 
 
 def open_device(device, need_device: bool = True) -> None:
