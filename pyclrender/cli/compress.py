@@ -3,7 +3,9 @@
 One progress line per LPCA iteration (objective, fraction of distance computations skipped by
 SortCluster's bounds, seconds). A run stopped by Ctrl-C or a kill leaves ``NAME.cpca.partial/``;
 the same command started again resumes after the last finished iteration and writes the same
-bytes an uninterrupted run would.
+bytes an uninterrupted run would. ``--workers N`` / ``--scheduler ADDRESS`` run the
+classification and the subspace updates on Dask workers (:mod:`pyclrender.distributed.lpca`),
+with the same bytes.
 """
 from __future__ import annotations
 

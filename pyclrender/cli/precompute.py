@@ -2,6 +2,8 @@
 
 A run stopped by Ctrl-C or a kill leaves ``NAME.prt.partial/``; the same command started again
 resumes from its last finished batch and writes the same bytes an uninterrupted run would.
+``--workers N`` / ``--scheduler ADDRESS`` compute the blocks of vertices on Dask workers
+(:mod:`pyclrender.distributed.prt`), with the same bytes.
 """
 from __future__ import annotations
 
