@@ -30,6 +30,7 @@ WITHIN = {
     ("benchmarks", "glossy"),               # bench glossy composes images as render does
     ("benchmarks", "relight"),              # bench relight times the relighting session
     ("benchmarks", "animation"),            # bench dti measures animation relighting
+    ("benchmarks", "distributed"),          # bench scale times the Dask workers
     ("cache", "integrators"),               # caches fill records by the integrators' kernels
     ("prt", "compression"),                 # compress runs LPCA
     ("scenes", "scene"),                    # built-in scenes are made with the scene builder
