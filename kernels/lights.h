@@ -50,7 +50,8 @@ inline int cdf_find(__global const float *cdf, int n, float u)
     return lo;
 }
 
-/* Mitsuba's spot falloff: 1 inside the beam, a smoothstep to 0 at the cutoff angle. */
+/* Mitsuba 3's spot falloff: 1 inside the beam, then linear in the angle down to 0 at the cutoff
+ * (Mitsuba 0.6 used a smoothstep; Mitsuba 3's spot.cpp is linear). */
 inline float spot_falloff(__global const light_t *l, float3 to_point)
 {
     const float3 axis = (float3)(l->direction[0], l->direction[1], l->direction[2]);
@@ -58,8 +59,7 @@ inline float spot_falloff(__global const light_t *l, float3 to_point)
     if (c <= l->cos_cutoff) return 0.0f;
     if (c >= l->cos_beam) return 1.0f;
     const float cutoff = acos(l->cos_cutoff), beam = acos(l->cos_beam);
-    const float t = clamp((cutoff - acos(c)) / (cutoff - beam), 0.0f, 1.0f);
-    return t * t * (3.0f - 2.0f * t);
+    return clamp((cutoff - acos(c)) / (cutoff - beam), 0.0f, 1.0f);
 }
 
 /* Direction (unit, world) -> lat-long texel; rot maps world to map space (row-major 3x3). */

@@ -186,8 +186,8 @@ def test_emitters(tmp_path):
     ('<shape type="cube"><float name="gloss" value="1"/></shape>',
      ["unsupported parameter 'gloss'"]),
     ('<shape type="cube"><ref id="nothing"/></shape>', ['<ref id="nothing">', "no bsdf"]),
-    ('<shape type="cube"><bsdf type="roughconductor"><string name="material" value="Au"/>'
-     '</bsdf></shape>', ["material 'Au' is unsupported"]),
+    ('<shape type="cube"><bsdf type="roughconductor"><string name="material" value="Xy"/>'
+     '</bsdf></shape>', ["material 'Xy' is not a known conductor"]),
     ('<shape type="cube"><bsdf type="roughconductor"><float name="alpha_u" value="0.1"/>'
      '<float name="alpha_v" value="0.3"/></bsdf></shape>', ["anisotropic"]),
     ('<shape type="cube"><bsdf type="diffuse"><rgb name="reflectance" value="2"/></bsdf></shape>',

@@ -12,9 +12,9 @@ from typing import Optional, Sequence
 from .. import __version__
 from ..device import DeviceChoiceError, KernelBuildError, NoOpenCLError
 from ..scene.errors import SceneError
-from . import bench, compress, devices, precompute, relight, render, selfcheck, view
+from . import bench, compare, compress, devices, precompute, relight, render, selfcheck, view
 
-COMMANDS = (devices, selfcheck, render, precompute, compress, relight, view, bench)
+COMMANDS = (devices, selfcheck, render, compare, precompute, compress, relight, view, bench)
 
 
 class UsageError(ValueError):

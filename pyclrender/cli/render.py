@@ -31,7 +31,10 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--width", type=int, help="image width (default: the scene's)")
     p.add_argument("--height", type=int, help="image height (default: the scene's)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-depth", type=int, default=64, help="bounces at most (default 64)")
+    p.add_argument("--max-depth", type=int,
+                   help="bounces at most (default: the scene file's integrator, else 64)")
+    p.add_argument("-D", dest="define", action="append", default=[], metavar="NAME=VALUE",
+                   help="a Mitsuba scene parameter ($NAME), overriding its <default>; repeatable")
     p.add_argument("--exposure", type=float, default=0.0, help="PNG preview exposure in stops")
     p.add_argument("-o", "--output", default="render.exr", help="output EXR (PNG beside it)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -48,6 +51,21 @@ def list_scenes() -> int:
     for name in names:
         print(f"{name:<{width}}  {describe_builtin_scene(name)}")
     return 0
+
+
+def scene_parameters(defines: list, scene: str) -> dict:
+    """``-D name=value`` options as a dict (Mitsuba's command-line convention)."""
+    from . import UsageError
+
+    out = {}
+    for d in defines:
+        name, eq, value = d.partition("=")
+        if not eq or not name.isidentifier():
+            raise UsageError(f"-D {d}: expected NAME=VALUE")
+        out[name] = value
+    if out and not str(scene).lower().endswith(".xml"):
+        raise UsageError(f"-D {defines[0]}: parameters apply to Mitsuba .xml scenes only")
+    return out
 
 
 def run(args) -> int:
@@ -69,13 +87,17 @@ def run(args) -> int:
             raise UsageError(f"--{name} must be >= 1, got {v}")
     if args.time is not None and not args.time > 0:
         raise UsageError(f"--time must be > 0 seconds, got {args.time}")
-    if args.max_depth < 0:
+    if args.max_depth is not None and args.max_depth < 0:
         raise UsageError(f"--max-depth must be >= 0, got {args.max_depth}")
+    scene = load_scene(args.scene, **scene_parameters(args.define, args.scene))
+    if args.max_depth is None:
+        args.max_depth = scene.max_depth if scene.max_depth is not None else 64
+    if args.spp is None and args.time is None and scene.spp is not None:
+        args.spp = scene.spp
     try:
         check_integrator(args.integrator, args.effort, args.max_depth)
     except ValueError as exc:
         raise UsageError(f"--integrator {args.integrator}: {exc}") from None
-    scene = load_scene(args.scene)
     if args.width or args.height:
         cam = scene.camera
         w = args.width or max(1, round(args.height * cam.aspect))

@@ -54,6 +54,8 @@ class SceneBuilder:
         self._shapes: list = []
         self._emitters: list = []
         self.camera: Optional[Camera] = None
+        self.spp: Optional[int] = None          # what the file asks a renderer for, if anything
+        self.max_depth: Optional[int] = None
 
     def add_material(self, material: Material) -> int:
         """Add ``material`` to the table; its name must be new. Returns its index."""
@@ -186,4 +188,5 @@ class SceneBuilder:
                      triangle_emitter=np.concatenate(temit),
                      materials=list(self._materials), emitters=emitters, camera=self.camera,
                      normals=np.concatenate(norms) if any_normals else None,
-                     shapes=tuple(infos), name=self.name)
+                     shapes=tuple(infos), name=self.name, spp=self.spp,
+                     max_depth=self.max_depth)

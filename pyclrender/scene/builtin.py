@@ -73,7 +73,9 @@ def load_scene(name_or_path, **overrides) -> Scene:
             raise SceneError(f"{key}: not a built-in scene ({', '.join(list_builtin_scenes())}) "
                              f"nor an existing .toml or .xml file")
         raise SceneError(f"{key}: unknown scene file type {suffix!r} (.toml or .xml)")
-    camera = {k: overrides[k] for k in _CAMERA_OVERRIDES if k in overrides}
+    # Strings are a Mitsuba file's own $width / $height parameters (``-D height=48``), not ours.
+    camera = {k: overrides[k] for k in _CAMERA_OVERRIDES
+              if k in overrides and not isinstance(overrides[k], str)}
     if suffix == ".xml":
         scene = load_mitsuba_scene(path, **overrides)
     else:

@@ -1,17 +1,24 @@
 """A loader for the common subset of Mitsuba 3's XML scene format.
 
 Supported (anything else is a SceneError naming the element and its line):
-shapes ``obj``, ``ply``, ``rectangle``, ``cube``, ``sphere`` (tessellated); bsdfs ``diffuse``,
-``roughconductor`` (as GGX), ``twosided`` (unwrapped: our surfaces are two-sided anyway),
-``roughplastic`` (as the nearest layered material: a diffuse base scaled by 1 - F0 under a GGX
-lobe of constant reflectance F0, from the index of refraction: core.material refuses a diffuse
-base under Schlick's Fresnel, which would not conserve energy at grazing angles); emitters
-``area``, ``point``, ``spot``, ``envmap``, ``constant``; sensor ``perspective`` with an ``hdrfilm``; ``<default>`` and ``$name``;
-``<ref id>``. ``integrator``, ``sampler`` and ``rfilter`` do not describe the scene and are
-skipped. Defaults follow the Mitsuba 3 plugin reference.
+shapes ``obj``, ``ply``, ``serialized``, ``rectangle``, ``cube``, ``sphere`` (tessellated);
+bsdfs ``diffuse``, ``roughconductor`` and ``conductor`` (as GGX; a named ``material`` by its
+complex IOR, reduced to Schlick's Fresnel of the same normal-incidence reflectance; the smooth one
+at the smallest roughness, with a warning), ``twosided`` (unwrapped: our surfaces are two-sided
+anyway), ``roughplastic`` and ``plastic`` (as the nearest layered material: a diffuse base scaled
+by 1 - F0 under a GGX lobe of constant reflectance F0, from the index of refraction:
+core.material refuses a diffuse base under Schlick's Fresnel, which would not conserve energy at
+grazing angles); emitters ``area`` (inside a shape, or defined once with an id and ``<ref>``-ed),
+``point``, ``spot``, ``envmap``, ``constant``; sensor ``perspective`` with an ``hdrfilm``, its
+``sample_count`` kept as the scene's samples per pixel; integrators ``path`` and ``direct``
+(their ``max_depth`` kept); ``rgb`` and ``spectrum`` values (:mod:`.spectra`); ``<default>``,
+``$name``, ``<include>`` and ``<path>`` (:mod:`.mitsuba_files`); ``<ref id>``. The ``independent``
+sampler is ours; other samplers and reconstruction filters other than ``box`` converge to the
+same image and are replaced with a warning. Defaults follow the Mitsuba 3 plugin reference.
 """
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -24,12 +31,15 @@ from .emitters import Emitter, area_light, environment_light
 from .errors import SceneError
 from .materials import Material, ggx, lambert
 from .meshes import load_mesh_file
+from .mitsuba_files import FileResolver, expand, parse_file
 from .model import Scene
-from .xmltree import Node, parse_xml, property_value, substitute
+from .serialized import load_serialized
+from .spectra import CONDUCTORS, conductor_f0, parse_spectrum, spectrum_to_rgb
+from .xmltree import Node, parse_xml, property_value
 
 _PROPS = ("float", "integer", "boolean", "string", "rgb", "spectrum", "point", "vector",
           "transform")
-_SKIPPED = ("integrator", "sampler", "rfilter")
+_SKIPPED = ("sampler", "rfilter")
 # Named indices of refraction from Mitsuba's table (those plastics are usually given with).
 _IOR = {"vacuum": 1.0, "air": 1.000277, "water": 1.333, "acrylic glass": 1.49,
         "polypropylene": 1.49, "bk7": 1.5046, "pet": 1.575, "diamond": 2.419}
@@ -39,21 +49,26 @@ class _Plugin:
     """A plugin element's properties and sub-objects, with checks that name the line."""
 
     def __init__(self, node: Node, loader: "_Loader", allowed: dict):
-        self.node, self.src = node, loader.src
+        self.node, self.src = node, node.src
         self.kind = node.get("type")
-        self.where = f"{loader.src}:{node.line}: <{node.tag} type=\"{self.kind}\">"
+        self.where = f"{node.src}:{node.line}: <{node.tag} type=\"{self.kind}\">"
         self.props, self.objects = {}, []
         for c in node.children:
             if c.tag in _PROPS:
                 name = c.get("name")
                 if name not in allowed:
-                    raise SceneError(f"{loader.src}:{c.line}: unsupported parameter "
+                    raise SceneError(f"{c.src}:{c.line}: unsupported parameter "
                                      f"{name!r} of <{node.tag} type=\"{self.kind}\"> "
                                      f"(supported: {sorted(allowed)})")
                 if c.tag not in allowed[name]:
-                    raise SceneError(f"{loader.src}:{c.line}: parameter {name!r} must be one "
+                    raise SceneError(f"{c.src}:{c.line}: parameter {name!r} must be one "
                                      f"of {allowed[name]}, got <{c.tag}>")
-                self.props[name] = property_value(c, loader.src)
+                if c.tag == "spectrum":
+                    wl, v = parse_spectrum(c.get("value", ""), f"{c.src}:{c.line}: <spectrum "
+                                           f"name=\"{name}\">")
+                    self.props[name] = spectrum_to_rgb(wl, v, emitter=node.tag == "emitter")
+                else:
+                    self.props[name] = property_value(c, node.src)
             else:
                 self.objects.append(c)
 
@@ -66,15 +81,16 @@ _MATRIX = ("transform",)
 
 
 class _Loader:
-    def __init__(self, source: str, base: Path):
-        self.src, self.base = source, base
+    def __init__(self, source: str, files: FileResolver):
+        self.src, self.files = source, files
         self.b = SceneBuilder(Path(source).stem)
         self.bsdfs: dict = {}
-        self.n_auto = 0
+        self.area_emitters: dict = {}   # id -> radiance of area emitters defined once
+        self.spp = self.max_depth = None
 
     def unsupported(self, node: Node, context: str = ""):
         desc = f"<{node.tag}" + (f" type=\"{node.get('type')}\"" if "type" in node.attrs else "")
-        raise SceneError(f"{self.src}:{node.line}: unsupported element {desc}>" + context)
+        raise SceneError(f"{node.src}:{node.line}: unsupported element {desc}>" + context)
 
     # --- bsdfs ------------------------------------------------------------------------------
     def located(self, node: Node, make):
@@ -82,10 +98,10 @@ class _Loader:
         try:
             return make()
         except SceneError as exc:
-            if str(exc).startswith(self.src):
+            if re.match(r"\S+:\d+: ", str(exc)):
                 raise
             desc = f"<{node.tag} type=\"{node.get('type')}\">"
-            raise SceneError(f"{self.src}:{node.line}: {desc}: {exc}") from None
+            raise SceneError(f"{node.src}:{node.line}: {desc}: {exc}") from None
 
     def bsdf(self, node: Node) -> Material:
         return self.located(node, lambda: self._bsdf(node))
@@ -105,20 +121,27 @@ class _Loader:
             p = _Plugin(node, self, {"reflectance": _COLOR})
             self.no_objects(p)
             return lambert(name, self.rgb(p, "reflectance", 0.5))
-        if kind == "roughconductor":
-            p = _Plugin(node, self, {"alpha": ("float",), "alpha_u": ("float",),
-                                     "alpha_v": ("float",), "distribution": ("string",),
-                                     "material": ("string",), "specular_reflectance": _COLOR,
-                                     "sample_visible": ("boolean",)})
+        if kind in ("roughconductor", "conductor"):
+            rough = {"alpha": ("float",), "alpha_u": ("float",), "alpha_v": ("float",),
+                     "distribution": ("string",), "sample_visible": ("boolean",)}
+            p = _Plugin(node, self, {"material": ("string",), "specular_reflectance": _COLOR,
+                                     "eta": _COLOR, "k": _COLOR}
+                        | (rough if kind == "roughconductor" else {}))
             self.no_objects(p)
-            alpha = self.alpha(p)
-            material = p.get("material", "none")
-            if material != "none":
-                raise SceneError(f"{p.where}: material {material!r} is unsupported (conductor "
-                                 f"presets and eta/k are not modelled; use material=\"none\" "
-                                 f"with a specular_reflectance)")
-            return ggx(name, self.rgb(p, "specular_reflectance", 1.0), alpha, "none")
-        if kind == "roughplastic":
+            alpha = self.alpha(p) if kind == "roughconductor" else self.smooth(p)
+            ks = self.rgb(p, "specular_reflectance", 1.0)
+            if p.get("eta") is not None or p.get("k") is not None:
+                f0 = conductor_f0(self.rgb(p, "eta", 0.0), self.rgb(p, "k", 1.0))
+            else:
+                material = p.get("material", "Cu")   # Mitsuba's default conductor is copper
+                if material == "none":   # a perfect mirror times specular_reflectance
+                    return ggx(name, ks, alpha, "none")
+                if material not in CONDUCTORS:
+                    raise SceneError(f"{p.where}: material {material!r} is not a known "
+                                     f"conductor (one of {sorted(CONDUCTORS)} or none)")
+                f0 = conductor_f0(*CONDUCTORS[material])
+            return ggx(name, np.clip(ks * f0, 0.0, 1.0), alpha, "schlick")
+        if kind in ("roughplastic", "plastic"):
             p = _Plugin(node, self, {"alpha": ("float",), "distribution": ("string",),
                                      "int_ior": ("float", "string"),
                                      "ext_ior": ("float", "string"),
@@ -130,11 +153,15 @@ class _Loader:
             f0 = ((eta - 1) / (eta + 1)) ** 2  # Fresnel reflectance at normal incidence
             ks = np.minimum(f0 * self.rgb(p, "specular_reflectance", 1.0), 1.0)
             kd = self.rgb(p, "diffuse_reflectance", 0.5)
+            alpha = self.alpha(p) if kind == "roughplastic" else self.smooth(p)
             # A diffuse base under Schlick's factor (which tends to 1 at grazing angles) could
             # exceed albedo 1, so core.material refuses it: the nearest layered material keeps
             # Fresnel at its normal-incidence value, over the diffuse light the coating passes.
-            return ggx(name, ks, self.alpha(p), "none", kd=kd * (1.0 - ks))
+            return ggx(name, ks, alpha, "none", kd=kd * (1.0 - ks))
         self.unsupported(node)
+
+    def resolve(self, p: _Plugin) -> Path:
+        return self.files.resolve(p.get("filename", ""), p.node)
 
     def no_objects(self, p: _Plugin):
         if p.objects:
@@ -159,6 +186,13 @@ class _Loader:
             return float(au)
         return float(p.get("alpha", 0.1))
 
+    def smooth(self, p: _Plugin) -> float:
+        """A smooth interface as the sharpest GGX lobe the material table allows."""
+        from ..core.material import ALPHA_MIN
+        warnings.warn(f"{p.where}: a smooth (delta) interface is approximated by GGX of alpha "
+                      f"{ALPHA_MIN:g}", stacklevel=4)
+        return ALPHA_MIN
+
     def ior(self, p: _Plugin, name: str, default: float) -> float:
         v = p.get(name, default)
         if isinstance(v, str):
@@ -172,7 +206,7 @@ class _Loader:
         if node.tag == "ref":
             rid = node.get("id")
             if rid not in self.bsdfs:
-                raise SceneError(f"{self.src}:{node.line}: <ref id=\"{rid}\">: no bsdf with "
+                raise SceneError(f"{node.src}:{node.line}: <ref id=\"{rid}\">: no bsdf with "
                                  f"that id is defined above")
             return self.bsdfs[rid]
         return self.bsdf(node)
@@ -194,32 +228,39 @@ class _Loader:
         extra = {"obj": {"filename": ("string",), "face_normals": ("boolean",),
                          "flip_tex_coords": ("boolean",)},
                  "ply": {"filename": ("string",), "face_normals": ("boolean",)},
+                 "serialized": {"filename": ("string",), "shape_index": ("integer",),
+                                "face_normals": ("boolean",)},
                  "rectangle": {}, "cube": {},
                  "sphere": {"center": ("point",), "radius": ("float",)}}
         if kind not in extra:
             self.unsupported(node)
         p = _Plugin(node, self, common | extra[kind])
-        material, emission, source = None, None, f"{self.src}:{node.line}"
+        material, emission, source = None, None, f"{node.src}:{node.line}"
         for c in p.objects:
-            if c.tag in ("bsdf", "ref") and material is None:
+            if c.tag == "ref" and c.get("id") in self.area_emitters and emission is None:
+                emission = self.area_emitters[c.get("id")]
+            elif c.tag in ("bsdf", "ref") and material is None:
                 material = self.material_name(c)
             elif c.tag == "emitter" and c.get("type") == "area" and emission is None:
-                q = _Plugin(c, self, {"radiance": _COLOR})
-                self.no_objects(q)
-                emission = self.located(c, lambda: area_light(self.rgb(q, "radiance", 1.0))
-                                        ).radiance
+                emission = self.area_emitter(c)
             else:
                 self.unsupported(c, f" inside <shape type=\"{kind}\">")
-        if material is None:  # Mitsuba's default bsdf: diffuse of reflectance 0.5
-            if not self.b.has_material("default-diffuse"):
-                self.b.add_material(lambert("default-diffuse", 0.5))
-            material = "default-diffuse"
+        if material is None:  # Mitsuba's default bsdf: diffuse 0.5, black on an emitter
+            material, albedo = ("default-emitter", 0.0) if emission is not None \
+                else ("default-diffuse", 0.5)
+            if not self.b.has_material(material):
+                self.b.add_material(lambert(material, albedo))
         m = p.get("to_world", np.eye(4))
         if kind in ("obj", "ply"):
-            path = Path(p.get("filename", ""))
-            path = path if path.is_absolute() else self.base / path
+            path = self.resolve(p)
             v, f, n = load_mesh_file(path, face_normals=p.get("face_normals", False))
             source = str(path)
+        elif kind == "serialized":
+            path = self.resolve(p)
+            v, f, n = load_serialized(path, p.get("shape_index", 0))
+            if p.get("face_normals", False):
+                n = None
+            source = f"{path}[{p.get('shape_index', 0)}]"
         elif kind == "sphere":
             radius = p.get("radius", 1.0)
             if radius <= 0:
@@ -232,8 +273,16 @@ class _Loader:
                         source=source)
 
     # --- emitters and sensor ----------------------------------------------------------------
+    def area_emitter(self, node: Node) -> tuple:
+        q = _Plugin(node, self, {"radiance": _COLOR})
+        self.no_objects(q)
+        return self.located(node, lambda: area_light(self.rgb(q, "radiance", 1.0))).radiance
+
     def emitter(self, node: Node) -> None:
         kind = node.get("type")
+        if kind == "area" and node.get("id") is not None:   # attached where a shape refs it
+            self.area_emitters[node.get("id")] = self.area_emitter(node)
+            return
         if kind == "point":
             p = _Plugin(node, self, {"position": ("point",), "intensity": _COLOR,
                                      "to_world": _MATRIX})
@@ -250,8 +299,7 @@ class _Loader:
         elif kind == "envmap":
             p = _Plugin(node, self, {"filename": ("string",), "scale": ("float",),
                                      "to_world": _MATRIX})
-            path = Path(p.get("filename", ""))
-            path = path if path.is_absolute() else self.base / path
+            path = self.resolve(p)
             if not path.is_file():
                 raise SceneError(f"{p.where}: filename: environment map {str(path)!r} not found")
             e = environment_light(filename=str(path), scale=p.get("scale", 1.0),
@@ -260,7 +308,8 @@ class _Loader:
             p = _Plugin(node, self, {"radiance": _COLOR})
             e = environment_light(radiance=self.rgb(p, "radiance", 1.0))
         else:
-            self.unsupported(node, " (area emitters go inside a shape)" if kind == "area" else "")
+            self.unsupported(node, " (area emitters go inside a shape, or get an id for a shape "
+                                   "to <ref>)" if kind == "area" else "")
         self.no_objects(p)
         self.b.add_emitter(e)
 
@@ -278,9 +327,17 @@ class _Loader:
                                       "component_format": ("string",),
                                       "file_format": ("string",)})
                 width, height = f.get("width", width), f.get("height", height)
-                if any(o.tag != "rfilter" for o in f.objects):
-                    self.unsupported(next(o for o in f.objects if o.tag != "rfilter"))
-            elif c.tag not in ("sampler",):
+                for o in f.objects:
+                    if o.tag != "rfilter":
+                        self.unsupported(o)
+                    if o.get("type") != "box":
+                        warnings.warn(f"{o.src}:{o.line}: <rfilter type=\"{o.get('type')}\"> "
+                                      f"is replaced by the box filter (the pixel's own samples "
+                                      f"only: slightly sharper and noisier than Mitsuba's)",
+                                      stacklevel=3)
+            elif c.tag == "sampler":
+                self.sampler(c)
+            else:
                 self.unsupported(c, " inside <sensor>")
         m = p.get("to_world", np.eye(4))
         if np.linalg.det(m[:3, :3]) < 0:
@@ -291,16 +348,48 @@ class _Loader:
         self.b.camera = Camera(tuple(eye), tuple(eye + forward / np.linalg.norm(forward)),
                                tuple(up), fov, width, height)
 
+    def sampler(self, node: Node) -> None:
+        p = _Plugin(node, self, {"sample_count": ("integer",), "seed": ("integer",),
+                                 "jitter": ("boolean",), "dimension": ("integer",),
+                                 "scramble": ("integer",)})
+        self.no_objects(p)
+        if p.kind != "independent":
+            warnings.warn(f"{p.where}: sampled by the independent sampler (the same image, "
+                          f"with more noise than stratified patterns)", stacklevel=3)
+        spp = p.get("sample_count", 4)
+        if spp < 1:
+            raise SceneError(f"{p.where}: sample_count must be >= 1, got {spp}")
+        self.spp = spp
+
+    def integrator(self, node: Node) -> None:
+        if node.get("type") not in ("path", "direct"):
+            self.unsupported(node, " (path and direct only)")
+        p = _Plugin(node, self, {"max_depth": ("integer",), "rr_depth": ("integer",),
+                                 "hide_emitters": ("boolean",), "emitter_samples": ("integer",),
+                                 "bsdf_samples": ("integer",)})
+        self.no_objects(p)
+        if p.get("hide_emitters", False):
+            raise SceneError(f"{p.where}: hide_emitters=true is unsupported")
+        depth = 2 if p.kind == "direct" else p.get("max_depth", -1)
+        if depth == 0 or depth < -1:
+            raise SceneError(f"{p.where}: max_depth must be -1 or >= 1, got {depth}")
+        # Mitsuba counts the camera segment: its depth 1 is emission seen directly, 2 is direct
+        # light; our max_depth counts bounces after the camera hit.
+        self.max_depth = None if depth == -1 else depth - 1
+
     def scene(self, root: Node) -> Scene:
         if root.tag != "scene":
-            raise SceneError(f"{self.src}:{root.line}: the root element must be <scene>, "
+            raise SceneError(f"{root.src}:{root.line}: the root element must be <scene>, "
                              f"got <{root.tag}>")
         for c in root.children:
             if c.tag == "default" or c.tag in _SKIPPED:
                 continue
+            if c.tag == "integrator":
+                self.located(c, lambda: self.integrator(c))
+                continue
             if c.tag == "bsdf":
                 if c.get("id") is None:
-                    raise SceneError(f"{self.src}:{c.line}: a top-level <bsdf> needs an id")
+                    raise SceneError(f"{c.src}:{c.line}: a top-level <bsdf> needs an id")
                 m = self.bsdf(c)
                 self.bsdfs[m.name] = m
                 self.b.add_material(m)
@@ -312,6 +401,7 @@ class _Loader:
                 self.located(c, lambda: self.sensor(c))
             else:
                 self.unsupported(c)
+        self.b.spp, self.b.max_depth = self.spp, self.max_depth
         return self.b.build()
 
 
@@ -336,26 +426,21 @@ def vertical_fov(fov: float, axis: str, width: int, height: int, where: str) -> 
 
 def load_mitsuba_string(text: str, source: str = "<string>", base=None, **params) -> Scene:
     """A Scene from Mitsuba 3 XML ``text``; ``params`` override its ``<default>`` values."""
-    root = parse_xml(text, source)
-    values = {}
-    for c in root.children:
-        if c.tag == "default":
-            if "name" not in c.attrs or "value" not in c.attrs:
-                raise SceneError(f"{source}:{c.line}: <default> needs name and value")
-            values[c.attrs["name"]] = c.attrs["value"]
-    values.update({k: str(v).lower() if isinstance(v, bool) else str(v)
-                   for k, v in params.items()})
-    substitute(root, values, source)
-    return _Loader(source, Path(base) if base is not None else Path.cwd()).scene(root)
+    files = FileResolver()
+    files.bases[source] = Path(base) if base is not None else Path.cwd()
+    return _load(parse_xml(text, source), source, files, params)
 
 
 def load_mitsuba_scene(path, **params) -> Scene:
-    """Load a Mitsuba 3 XML scene file; relative file names resolve beside it."""
+    """Load a Mitsuba 3 XML scene file; relative file names resolve beside it (and its paths)."""
     path = Path(path)
     if not path.is_file():
         raise SceneError(f"{path}: scene file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    return load_mitsuba_string(text, str(path), path.resolve().parent, **params)
+    files = FileResolver()
+    return _load(parse_file(path, files), str(path), files, params)
+
+
+def _load(root: Node, source: str, files: FileResolver, params: dict) -> Scene:
+    values = {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in params.items()}
+    expand(root, values, files)
+    return _Loader(source, files).scene(root)

@@ -68,6 +68,9 @@ class Scene:
         Shading normals; a zero row means "use the geometric normal".
     shapes : list of ShapeInfo
     name : str
+    spp, max_depth : int or None
+        What the scene file asks a renderer for (Mitsuba's sampler ``sample_count`` and the
+        integrator's depth, in bounces after the camera hit), when it says.
     """
 
     vertices: np.ndarray
@@ -80,6 +83,8 @@ class Scene:
     normals: Optional[np.ndarray] = None
     shapes: tuple = ()
     name: str = "scene"
+    spp: Optional[int] = None
+    max_depth: Optional[int] = None
 
     @property
     def n_triangles(self) -> int:
@@ -141,4 +146,4 @@ class Scene:
         return Scene(self.vertices, self.triangles, self.triangle_material,
                      self.triangle_emitter, self.materials, self.emitters,
                      self.camera.with_resolution(width, height), self.normals, self.shapes,
-                     self.name)
+                     self.name, self.spp, self.max_depth)

@@ -23,6 +23,7 @@ class Node:
     attrs: dict
     line: int
     children: list = field(default_factory=list)
+    src: str = ""   # the file this element was read from (scenes may include others)
 
     def get(self, key: str, default=None):
         return self.attrs.get(key, default)
@@ -35,7 +36,7 @@ def parse_xml(text: str, source: str) -> Node:
     stack = [root]
 
     def start(tag, attrs):
-        node = Node(tag, dict(attrs), parser.CurrentLineNumber)
+        node = Node(tag, dict(attrs), parser.CurrentLineNumber, src=source)
         stack[-1].children.append(node)
         stack.append(node)
 
@@ -60,7 +61,7 @@ def substitute(node: Node, params: dict, source: str) -> None:
         def repl(m, key=key):
             name = m.group(1)
             if name not in params:
-                raise SceneError(f"{source}:{node.line}: <{node.tag} {key}=\"{value}\">: "
+                raise SceneError(f"{node.src or source}:{node.line}: <{node.tag} {key}=\"{value}\">: "
                                  f"parameter ${name} has no <default> and no value given")
             return str(params[name])
         node.attrs[key] = _PARAM.sub(repl, value)
@@ -119,6 +120,7 @@ def transform_value(node: Node, source: str) -> np.ndarray:
 
 def property_value(node: Node, source: str):
     """The value of a property element (float, integer, boolean, string, rgb, spectrum, ...)."""
+    source = node.src or source
     where = f"{source}:{node.line}: <{node.tag} name=\"{node.get('name')}\">"
     tag, value = node.tag, node.get("value", "")
     if tag == "float":
