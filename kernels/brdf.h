@@ -56,6 +56,18 @@ inline float3 brdf_schlick(float3 f0, float c)
     return f0 + (1.0f - f0) * (m2 * m2 * m);
 }
 
+/* Exact Fresnel reflectance of a dielectric interface of relative index eta (> 0) for light
+ * arriving from outside at cosine c to the (micro)normal; 1 under total internal reflection. */
+inline float brdf_fresnel_dielectric(float c, float eta)
+{
+    c = clamp(c, 0.0f, 1.0f);
+    const float s2 = (1.0f - c * c) / (eta * eta);
+    if (s2 >= 1.0f) return 1.0f;
+    const float ct = sqrt(1.0f - s2);
+    const float rs = (c - eta * ct) / (c + eta * ct), rp = (eta * c - ct) / (eta * c + ct);
+    return 0.5f * (rs * rs + rp * rp);
+}
+
 /* GGX / Trowbridge-Reitz rough conductor: F D G2 / (4 cos_i cos_o) (Walter et al. 2007).
  * D(h) = alpha^2 / (pi ((alpha^2 - 1) cos^2 + 1)^2), written with the unnormalised h as
  *        alpha^2 (h.h)^2 / (pi (h.x^2 + h.y^2 + alpha^2 h.z^2)^2)  (no cancellation near h = n).
@@ -64,9 +76,10 @@ inline float3 brdf_schlick(float3 f0, float c)
  *     Masking-Shadowing Function in Microfacet-Based BRDFs", JCGT 3(2)).
  * With q(w) = sqrt(w.z^2 + alpha^2 (w.x^2 + w.y^2)) = w.z (1 + 2 L(w)) this folds to
  *     G2 / (4 wi.z wo.z) = 1 / (2 (q(wi) wo.z + q(wo) wi.z)),
- * which stays finite at grazing angles. F = specular (fresnel none: a constant tint, reciprocal)
- * or Schlick with F0 = specular and c = wi.h_n = |h| / 2. */
-inline float3 brdf_ggx(float3 spec, float alpha, int fresnel, float3 wi, float3 wo)
+ * which stays finite at grazing angles. F = specular (fresnel none: a constant tint, reciprocal),
+ * Schlick with F0 = specular, or specular times the dielectric Fresnel of index eta, with
+ * c = wi.h_n = |h| / 2. */
+inline float3 brdf_ggx(float3 spec, float alpha, int fresnel, float eta, float3 wi, float3 wo)
 {
     const float3 h = wi + wo;
     const float a2 = alpha * alpha, hh = dot(h, h);
@@ -75,8 +88,21 @@ inline float3 brdf_ggx(float3 spec, float alpha, int fresnel, float3 wi, float3 
     const float qi = sqrt(wi.z * wi.z + a2 * (wi.x * wi.x + wi.y * wi.y));
     const float qo = sqrt(wo.z * wo.z + a2 * (wo.x * wo.x + wo.y * wo.y));
     const float dv = d / (2.0f * (qi * wo.z + qo * wi.z));
-    const float3 f = (fresnel == FRESNEL_SCHLICK) ? brdf_schlick(spec, 0.5f * sqrt(hh)) : spec;
+    float3 f = spec;
+    if (fresnel == FRESNEL_SCHLICK) f = brdf_schlick(spec, 0.5f * sqrt(hh));
+    else if (fresnel == FRESNEL_DIELECTRIC) f = spec * brdf_fresnel_dielectric(0.5f * sqrt(hh), eta);
     return f * dv;
+}
+
+/* The Lambertian base of a material: diffuse / pi, seen through the coating's transmittance
+ * (1 - F) both ways for FRESNEL_DIELECTRIC (material.h). */
+inline float3 brdf_base(const Material *m, float3 wi, float3 wo)
+{
+    const float3 kd = (float3)(m->diffuse[0], m->diffuse[1], m->diffuse[2]);
+    if (m->fresnel != FRESNEL_DIELECTRIC) return brdf_lambert(kd);
+    const float t = (1.0f - brdf_fresnel_dielectric(wi.z, m->exponent))
+                  * (1.0f - brdf_fresnel_dielectric(wo.z, m->exponent));
+    return brdf_lambert(kd) * t;
 }
 
 /* The whole BRDF of one material: diffuse / pi plus its glossy lobe; 0 below the horizon. */
@@ -84,11 +110,11 @@ inline float3 brdf_eval(const Material *m, float3 wi, float3 wo)
 {
     if (wi.z <= 0.0f || wo.z <= 0.0f) return (float3)(0.0f);
     const float3 spec = (float3)(m->specular[0], m->specular[1], m->specular[2]);
-    float3 f = brdf_lambert((float3)(m->diffuse[0], m->diffuse[1], m->diffuse[2]));
+    float3 f = brdf_base(m, wi, wo);
     switch (m->lobe) {
     case LOBE_PHONG: f += brdf_phong(spec, m->exponent, wi, wo); break;
     case LOBE_WARD: f += brdf_ward(spec, m->alpha, wi, wo); break;
-    case LOBE_GGX: f += brdf_ggx(spec, m->alpha, m->fresnel, wi, wo); break;
+    case LOBE_GGX: f += brdf_ggx(spec, m->alpha, m->fresnel, m->exponent, wi, wo); break;
     default: break;
     }
     return f;

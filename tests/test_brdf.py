@@ -10,7 +10,8 @@ import pytest
 
 from pyclrender.core.brdf import (brdf_eval_device, brdf_eval_numpy, directional_albedo,
                                   lobe_examples, material_albedo_numpy, random_direction_pairs)
-from pyclrender.core.material import ggx, lambert, phong, ward
+from pyclrender.core.material import fresnel_dielectric_numpy, ggx, lambert, phong, ward
+from pyclrender.core.roughplastic import internal_reflectance, roughplastic
 
 ANGLES = np.radians([0.0, 5.0, 15.0, 30.0, 45.0, 60.0, 70.0, 75.0, 80.0, 85.0, 88.0, 89.0, 89.5,
                      89.9, 89.99])
@@ -29,7 +30,8 @@ def _check_against_numpy(got, want, idx):
     assert not np.any(zero_mismatch & (np.abs(want) + np.abs(got) > 1e-20 * peak))
 
 
-@pytest.mark.parametrize("lobe", ["lambert", "phong", "ward", "ggx", "ggx schlick"])
+@pytest.mark.parametrize("lobe", ["lambert", "phong", "ward", "ggx", "ggx schlick",
+                                  "roughplastic"])
 def test_kernel_matches_numpy(rt, rng, lobe):
     mats = lobe_examples()[lobe]
     n = 40 if rt.oclgrind else 20000
@@ -348,3 +350,55 @@ def test_device_furnace(rt):
             got = _product_rule_albedo(f, theta, n_mu, n_phi)
             want = material_albedo_numpy(m, theta)[0]
             assert got <= 1 + 1e-4 and abs(got - want) < 1e-4, (m, theta, got, want)
+
+
+def test_dielectric_fresnel_and_internal_reflectance():
+    # normal incidence ((eta - 1) / (eta + 1))^2; total internal reflection past the critical angle
+    assert fresnel_dielectric_numpy(1.0, 1.5) == pytest.approx(0.04)
+    assert fresnel_dielectric_numpy(0.0, 1.5) == pytest.approx(1.0)
+    assert fresnel_dielectric_numpy(np.cos(np.radians(45)), 1 / 1.5) == 1.0
+    # Fdr of glass from inside: 1 - (1 - Fdr_outside) / eta^2, Fdr_outside = 0.0918 for 1.5;
+    # a nearly smooth GGX interface approaches it, a rough one (losing light to G2) lies below
+    smooth = 1 - (1 - 0.0918) / 2.25
+    assert internal_reflectance(1.5, 0.002) == pytest.approx(smooth, abs=4e-3)
+    assert internal_reflectance(1.5, 0.3) < internal_reflectance(1.5, 0.1) < smooth - 0.02
+
+
+@pytest.mark.parametrize("alpha", [0.005, 0.1, 0.5])
+@pytest.mark.parametrize("eta", [1.3, 1.5, 2.4])
+def test_roughplastic_furnace(alpha, eta):
+    """A white base under the coating reflects no more than what arrives, at every angle (to
+    0.5 %: the base is seen through the smooth interface's 1 - F while its internal reflectance
+    is the rough one's, as in Mitsuba's tables), and close to all of it for a smooth coating."""
+    a = _albedos(roughplastic(1.0, alpha, eta, nonlinear=True))
+    assert np.all(a <= 1.005), a
+    if alpha <= 0.1 and eta <= 1.5:   # a dense rough coating traps more (G2 loses it)
+        assert np.all(a[ANGLES < np.radians(60)] > 0.92), a
+
+
+def test_roughplastic_albedo_matches_mitsuba():
+    """Directional albedo of Mitsuba's roughplastic (its own sampling routine, 2^14 samples)
+    against ours by quadrature: within 3 % below 70 degrees for alpha <= 0.1."""
+    pytest.importorskip("mitsuba", reason="Mitsuba 3 is not installed (the [mitsuba] extra)")
+    from pyclrender.benchmarks.mitsuba_compare import mitsuba_status
+
+    ok, why = mitsuba_status()
+    if not ok:
+        pytest.skip(why)
+    import mitsuba as mi
+
+    rng = np.random.default_rng(3)
+    for alpha, kd in ((0.02, 0.5), (0.1, 0.2)):
+        bsdf = mi.load_dict({"type": "roughplastic", "alpha": alpha, "distribution": "ggx",
+                             "int_ior": 1.5, "ext_ior": 1.0,
+                             "diffuse_reflectance": {"type": "rgb", "value": [kd] * 3}})
+        for theta in np.radians([0.0, 30.0, 60.0]):
+            si = mi.SurfaceInteraction3f()
+            si.wi = mi.Vector3f(np.sin(theta), 0.0, np.cos(theta))
+            ctx = mi.BSDFContext()
+            total, n = 0.0, 1 << 14
+            for u in rng.random((n, 3)):
+                _, w = bsdf.sample(ctx, si, float(u[0]), mi.Point2f(float(u[1]), float(u[2])))
+                total += float(w[0])
+            ours = material_albedo_numpy(roughplastic(kd, alpha, 1.5), theta)[0]
+            assert ours == pytest.approx(total / n, rel=0.03), (alpha, kd, np.degrees(theta))

@@ -15,8 +15,8 @@ import pyopencl as cl
 from ..device import Runtime
 from ..selfcheck import check
 from .launch import global_size, local_size_for
-from .material import (FRESNEL_SCHLICK, LOBE_GGX, LOBE_PHONG, LOBE_WARD, ggx, lambert,
-                       material_table, phong, ward)
+from .material import (FRESNEL_DIELECTRIC, FRESNEL_SCHLICK, LOBE_GGX, LOBE_PHONG, LOBE_WARD,
+                       fresnel_dielectric_numpy, ggx, lambert, material_table, phong, ward)
 
 # Same cut as BRDF_EXP_CUT in brdf.h: lobes are 0 where their exponential factor is below e^-80.
 EXP_CUT = 80.0
@@ -68,7 +68,7 @@ def ggx_lambda_numpy(alpha: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def ggx_numpy(spec: np.ndarray, alpha: np.ndarray, fresnel: np.ndarray, wi: np.ndarray,
-              wo: np.ndarray) -> np.ndarray:
+              wo: np.ndarray, eta=None) -> np.ndarray:
     """GGX conductor ``F D G2 / (4 cos_i cos_o)``, height-correlated Smith G2, shape (k, 3)."""
     h = wi + wo
     g2 = 1.0 / (1.0 + ggx_lambda_numpy(alpha, wi) + ggx_lambda_numpy(alpha, wo))
@@ -76,7 +76,20 @@ def ggx_numpy(spec: np.ndarray, alpha: np.ndarray, fresnel: np.ndarray, wi: np.n
     c = 0.5 * np.sqrt(np.einsum("ij,ij->i", h, h))
     schlick = np.broadcast_to(np.asarray(fresnel) == FRESNEL_SCHLICK, c.shape)[:, None]
     f = np.where(schlick, schlick_numpy(spec, c), spec)
+    if eta is not None:
+        coated = np.broadcast_to(np.asarray(fresnel) == FRESNEL_DIELECTRIC, c.shape)[:, None]
+        fd = fresnel_dielectric_numpy(c, np.where(coated[:, 0], eta, 1.5))[:, None]
+        f = np.where(coated, spec * fd, f)
     return f * dv[:, None]
+
+
+def base_numpy(kd: np.ndarray, fresnel: np.ndarray, eta: np.ndarray, wi: np.ndarray,
+               wo: np.ndarray) -> np.ndarray:
+    """The Lambertian base, under a dielectric coating seen through (1 - F) both ways."""
+    coated = np.broadcast_to(np.asarray(fresnel) == FRESNEL_DIELECTRIC, wi[:, 2].shape)
+    e = np.where(coated, eta, 1.5)
+    t = (1 - fresnel_dielectric_numpy(wi[:, 2], e)) * (1 - fresnel_dielectric_numpy(wo[:, 2], e))
+    return kd / np.pi * np.where(coated, t, 1.0)[:, None]
 
 
 def glossy_numpy(m: np.ndarray, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
@@ -87,7 +100,7 @@ def glossy_numpy(m: np.ndarray, wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
     p, w, g = (np.flatnonzero(m["lobe"] == lobe) for lobe in (LOBE_PHONG, LOBE_WARD, LOBE_GGX))
     out[p] = phong_numpy(spec[p], n[p], wi[p], wo[p])
     out[w] = ward_numpy(spec[w], alpha[w], wi[w], wo[w])
-    out[g] = ggx_numpy(spec[g], alpha[g], m["fresnel"][g], wi[g], wo[g])
+    out[g] = ggx_numpy(spec[g], alpha[g], m["fresnel"][g], wi[g], wo[g], n[g])
     return out
 
 
@@ -130,7 +143,10 @@ def brdf_eval_numpy(materials, mat_index, wi, wo) -> np.ndarray:
     m = table[idx]
     out = np.zeros((n, 3))
     up = (wi[:, 2] > 0) & (wo[:, 2] > 0)
-    out[up] = m["diffuse"][up, :3] / np.pi + glossy_numpy(m[up], wi[up], wo[up])
+    mu = m[up]
+    out[up] = (base_numpy(mu["diffuse"][:, :3].astype(np.float64), mu["fresnel"],
+                          mu["exponent"].astype(np.float64), wi[up], wo[up])
+               + glossy_numpy(mu, wi[up], wo[up]))
     return out
 
 
@@ -207,6 +223,8 @@ def random_direction_pairs(rng: np.random.Generator, n: int, material=None) -> t
 
 # Materials the selfcheck and the kernel tests run, by lobe name.
 def lobe_examples() -> dict:
+    from .roughplastic import roughplastic  # it integrates this module's lobes
+
     return {
         "lambert": [lambert((0.9, 0.5, 0.1)), lambert(1.0)],
         "phong": [phong(0.6, 1.0, kd=0.3), phong((0.9, 0.7, 0.2), 80.0),
@@ -215,6 +233,9 @@ def lobe_examples() -> dict:
         "ggx": [ggx(1.0, 0.02), ggx((0.95, 0.6, 0.3), 0.3, kd=0.05), ggx(1.0, 1.0)],
         "ggx schlick": [ggx((0.04, 0.04, 0.04), 0.1, "schlick"),
                         ggx((0.95, 0.64, 0.54), 0.5, "schlick")],
+        "roughplastic": [roughplastic((0.1, 0.2, 0.6), 0.1, 1.5),
+                         roughplastic(0.9, 0.005, 1.49, nonlinear=True),
+                         roughplastic((0.5, 0.5, 0.2), 0.6, 2.4, ks=0.8)],
     }
 
 
@@ -240,7 +261,7 @@ def _register(name: str) -> None:
     check(f"brdf: {name} vs numpy")(lambda rt: (_lobe_error(rt, name), 1e-5))
 
 
-for _name in ("lambert", "phong", "ward", "ggx", "ggx schlick"):
+for _name in ("lambert", "phong", "ward", "ggx", "ggx schlick", "roughplastic"):
     _register(_name)
 
 
@@ -370,7 +391,8 @@ def material_albedo_numpy(material, theta_o: float, method: str = "fixed") -> np
     kd, ks = rec["diffuse"][:3].astype(np.float64), rec["specular"][:3].astype(np.float64)
     n, alpha, fresnel = float(rec["exponent"]), float(rec["alpha"]), int(rec["fresnel"])
 
-    total = directional_albedo(lambda wi, wo: np.broadcast_to(kd / np.pi, wi.shape),
+    total = directional_albedo(lambda wi, wo: base_numpy(kd, np.full(len(wi), fresnel),
+                                                         np.full(len(wi), n), wi, wo),
                                theta_o, "lambert", 1.0, method)
     if rec["lobe"] == LOBE_PHONG:
         total = total + directional_albedo(lambda wi, wo: phong_numpy(ks, n, wi, wo), theta_o,
@@ -379,6 +401,7 @@ def material_albedo_numpy(material, theta_o: float, method: str = "fixed") -> np
         total = total + directional_albedo(lambda wi, wo: ward_numpy(ks, alpha, wi, wo), theta_o,
                                            "half", alpha, method)
     elif rec["lobe"] == LOBE_GGX:
-        total = total + directional_albedo(lambda wi, wo: ggx_numpy(ks, alpha, fresnel, wi, wo),
-                                           theta_o, "half", alpha, method)
+        total = total + directional_albedo(
+            lambda wi, wo: ggx_numpy(ks, alpha, np.full(len(wi), fresnel), wi, wo,
+                                     np.full(len(wi), n)), theta_o, "half", alpha, method)
     return total

@@ -18,8 +18,11 @@ from .structs import layout_mismatches
 
 LOBE_NONE, LOBE_PHONG, LOBE_WARD, LOBE_GGX = 0, 1, 2, 3
 LOBE_NAMES = {LOBE_NONE: "lambert", LOBE_PHONG: "phong", LOBE_WARD: "ward", LOBE_GGX: "ggx"}
-FRESNEL_NONE, FRESNEL_SCHLICK = 0, 1
-FRESNEL_CODES = {"none": FRESNEL_NONE, "schlick": FRESNEL_SCHLICK}
+FRESNEL_NONE, FRESNEL_SCHLICK, FRESNEL_DIELECTRIC = 0, 1, 2
+FRESNEL_CODES = {"none": FRESNEL_NONE, "schlick": FRESNEL_SCHLICK,
+                 "dielectric": FRESNEL_DIELECTRIC}
+ETA_MAX = 4.0            # a coating's relative index of refraction: (1, 4]
+KD_EFFECTIVE_MAX = 2.0   # kd / ((1 - Fdr) eta^2) = kd / (1 - Fdr outside) <= 1.8 for eta <= 4
 
 # Roughness below this makes the peak 1 / (pi alpha^2) exceed ~3e5 and the lobe narrower than
 # fp32 directions resolve well; above 1 the Ward model is not meaningful.
@@ -146,6 +149,33 @@ def ggx(reflectance: Color, alpha: float, fresnel: str = "none", kd: Color = 0.0
     return _record(kd_, ks_, LOBE_GGX, alpha=a, fresnel=FRESNEL_CODES[fresnel])
 
 
+def fresnel_dielectric_numpy(c, eta) -> np.ndarray:
+    """Unpolarised Fresnel reflectance from outside at cosine ``c``, relative index ``eta``."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    eta = np.asarray(eta, dtype=np.float64)
+    s2 = (1.0 - c * c) / (eta * eta)
+    ct = np.sqrt(np.maximum(1.0 - s2, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rs = (c - eta * ct) / (c + eta * ct)
+        rp = (eta * c - ct) / (eta * c + ct)
+    return np.where(s2 >= 1.0, 1.0, 0.5 * (rs * rs + rp * rp))
+
+
+def ggx_coated(reflectance: Color, alpha: float, eta: float, kd_effective: Color) -> np.void:
+    """A record of FRESNEL_DIELECTRIC (kernels/material.h) from its stored fields; make one with
+    :func:`pyclrender.core.roughplastic.roughplastic`, which computes ``kd_effective``."""
+    ks = _rgb(reflectance, "reflectance")
+    kd = np.asarray(kd_effective, dtype=np.float64) * np.ones(3)
+    if not np.all(np.isfinite(kd)) or np.any(kd < 0) or np.any(kd > KD_EFFECTIVE_MAX):
+        raise ValueError(f"kd_effective must lie in [0, {KD_EFFECTIVE_MAX}], got "
+                         f"{kd_effective!r}")
+    e = float(eta)
+    if not np.isfinite(e) or not 1.0 < e <= ETA_MAX:
+        raise ValueError(f"eta must lie in (1, {ETA_MAX:g}], got {eta!r}")
+    return _record(kd, ks, LOBE_GGX, exponent=e, alpha=_roughness(alpha),
+                   fresnel=FRESNEL_DIELECTRIC)
+
+
 def material_table(materials: Iterable) -> np.ndarray:
     """A contiguous 1-d MATERIAL_DTYPE array from records (or an existing table), checked.
 
@@ -172,13 +202,18 @@ def check_material_table(table: np.ndarray) -> None:
         raise ValueError(f"materials must be a numpy array of MATERIAL_DTYPE, got "
                          f"{getattr(table, 'dtype', type(table))}")
     lobe, fresnel = table["lobe"], table["fresnel"]
+    coated = fresnel == FRESNEL_DIELECTRIC
+    kd_max = np.where(coated, KD_EFFECTIVE_MAX, 1.0)[:, None]
     problems = [
         (~np.isin(lobe, list(LOBE_NAMES)), f"lobe must be one of {sorted(LOBE_NAMES)}"),
         (~np.isin(fresnel, list(FRESNEL_CODES.values())),
-         "fresnel must be 0 (none) or 1 (schlick)"),
+         "fresnel must be 0 (none), 1 (schlick) or 2 (dielectric)"),
         ((fresnel != FRESNEL_NONE) & (lobe != LOBE_GGX), "fresnel applies to GGX only"),
-        (np.any((table["diffuse"][:, :3] < 0) | (table["diffuse"][:, :3] > 1)
-                | ~np.isfinite(table["diffuse"][:, :3]), axis=1), "diffuse must lie in [0, 1]"),
+        (np.any((table["diffuse"][:, :3] < 0) | (table["diffuse"][:, :3] > kd_max)
+                | ~np.isfinite(table["diffuse"][:, :3]), axis=1),
+         f"diffuse must lie in [0, 1] ([0, {KD_EFFECTIVE_MAX}] under a dielectric coating)"),
+        (coated & ~((table["exponent"] > 1.0) & (table["exponent"] <= ETA_MAX)),
+         f"a dielectric coating's eta (exponent) must lie in (1, {ETA_MAX:g}]"),
         (np.any((table["specular"][:, :3] < 0) | (table["specular"][:, :3] > 1)
                 | ~np.isfinite(table["specular"][:, :3]), axis=1), "specular must lie in [0, 1]"),
         ((lobe == LOBE_PHONG) & ~((table["exponent"] >= 0) & (table["exponent"] <= EXPONENT_MAX)),

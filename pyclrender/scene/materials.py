@@ -15,7 +15,7 @@ from ..core import material as core
 from .errors import SceneError
 
 LOBES = ("none", "phong", "ward", "ggx")          # LOBE_NONE 0 .. LOBE_GGX 3
-FRESNELS = ("none", "schlick")                    # FRESNEL_NONE 0, FRESNEL_SCHLICK 1
+FRESNELS = ("none", "schlick", "dielectric")      # FRESNEL_NONE 0, SCHLICK 1, DIELECTRIC 2
 
 
 def _rgb(value, name: str, field: str) -> tuple:
@@ -59,7 +59,9 @@ class Material:
         object.__setattr__(self, "alpha", float(np.float32(self.alpha)))
         if self.lobe == "none" and any(self.specular):
             raise SceneError(f"material {n!r}: specular {self.specular} given without a lobe")
-        if self.lobe == "phong" and self.alpha or self.lobe in ("ward", "ggx") and self.exponent:
+        coated = self.fresnel == "dielectric"   # the exponent holds the coating's eta
+        if self.lobe == "phong" and self.alpha or (self.lobe in ("ward", "ggx") and self.exponent
+                                                   and not coated):
             raise SceneError(f"material {n!r}: {self.lobe} takes "
                              f"{'exponent' if self.lobe == 'phong' else 'alpha'} only")
         self.to_record()  # the core constructors' checks, now rather than at render time
@@ -80,6 +82,8 @@ class Material:
                 return core.phong(self.specular, self.exponent, kd=self.diffuse)
             if self.lobe == "ward":
                 return core.ward(self.specular, self.alpha, kd=self.diffuse)
+            if self.fresnel == "dielectric":
+                return core.ggx_coated(self.specular, self.alpha, self.exponent, self.diffuse)
             return core.ggx(self.specular, self.alpha, fresnel=self.fresnel, kd=self.diffuse)
         except ValueError as exc:
             raise SceneError(f"material {self.name!r} ({self.kind}): {exc}") from None
@@ -103,6 +107,20 @@ def phong(name: str, ks, exponent: float, kd=0.0) -> Material:
 def ward(name: str, rho_s, alpha: float, kd=0.0) -> Material:
     """Isotropic Ward lobe (Ward 1992) of roughness ``alpha`` over a diffuse base ``kd``."""
     return Material(name, diffuse=kd, specular=rho_s, alpha=alpha, lobe="ward")
+
+
+def roughplastic(name: str, kd, alpha: float, eta: float, ks=1.0,
+                 nonlinear: bool = False) -> Material:
+    """Mitsuba's roughplastic: GGX dielectric coating of index ``eta`` over diffuse ``kd``."""
+    from ..core.roughplastic import roughplastic as record
+
+    try:
+        r = record(kd, alpha, eta, ks, nonlinear)
+    except ValueError as exc:
+        raise SceneError(f"material {name!r} (roughplastic): {exc}") from None
+    return Material(name, diffuse=r["diffuse"][:3], specular=r["specular"][:3],
+                    exponent=float(r["exponent"]), alpha=float(r["alpha"]), lobe="ggx",
+                    fresnel="dielectric")
 
 
 def ggx(name: str, reflectance, alpha: float, fresnel: str = "none", kd=0.0) -> Material:

@@ -5,10 +5,9 @@ shapes ``obj``, ``ply``, ``serialized``, ``rectangle``, ``cube``, ``sphere`` (te
 bsdfs ``diffuse``, ``roughconductor`` and ``conductor`` (as GGX; a named ``material`` by its
 complex IOR, reduced to Schlick's Fresnel of the same normal-incidence reflectance; the smooth one
 at the smallest roughness, with a warning), ``twosided`` (unwrapped: our surfaces are two-sided
-anyway), ``roughplastic`` and ``plastic`` (as the nearest layered material: a diffuse base scaled
-by 1 - F0 under a GGX lobe of constant reflectance F0, from the index of refraction:
-core.material refuses a diffuse base under Schlick's Fresnel, which would not conserve energy at
-grazing angles); emitters ``area`` (inside a shape, or defined once with an id and ``<ref>``-ed),
+anyway), ``roughplastic`` and ``plastic`` (Mitsuba's model: a GGX dielectric coating over the
+diffuse base, :mod:`pyclrender.core.roughplastic`; the smooth one at the smallest roughness);
+emitters ``area`` (inside a shape, or defined once with an id and ``<ref>``-ed),
 ``point``, ``spot``, ``envmap``, ``constant``; sensor ``perspective`` with an ``hdrfilm``, its
 ``sample_count`` kept as the scene's samples per pixel; integrators ``path`` and ``direct``
 (their ``max_depth`` kept); ``rgb`` and ``spectrum`` values (:mod:`.spectra`); ``<default>``,
@@ -29,7 +28,7 @@ from .builder import SceneBuilder
 from .camera import Camera
 from .emitters import Emitter, area_light, environment_light
 from .errors import SceneError
-from .materials import Material, ggx, lambert
+from .materials import Material, ggx, lambert, roughplastic
 from .meshes import load_mesh_file
 from .mitsuba_files import FileResolver, expand, parse_file
 from .model import Scene
@@ -150,14 +149,10 @@ class _Loader:
                                      "nonlinear": ("boolean",), "sample_visible": ("boolean",)})
             self.no_objects(p)
             eta = self.ior(p, "int_ior", 1.49) / self.ior(p, "ext_ior", 1.000277)
-            f0 = ((eta - 1) / (eta + 1)) ** 2  # Fresnel reflectance at normal incidence
-            ks = np.minimum(f0 * self.rgb(p, "specular_reflectance", 1.0), 1.0)
-            kd = self.rgb(p, "diffuse_reflectance", 0.5)
             alpha = self.alpha(p) if kind == "roughplastic" else self.smooth(p)
-            # A diffuse base under Schlick's factor (which tends to 1 at grazing angles) could
-            # exceed albedo 1, so core.material refuses it: the nearest layered material keeps
-            # Fresnel at its normal-incidence value, over the diffuse light the coating passes.
-            return ggx(name, ks, alpha, "none", kd=kd * (1.0 - ks))
+            return roughplastic(name, self.rgb(p, "diffuse_reflectance", 0.5), alpha, eta,
+                                self.rgb(p, "specular_reflectance", 1.0),
+                                p.get("nonlinear", False))
         self.unsupported(node)
 
     def resolve(self, p: _Plugin) -> Path:
