@@ -4,6 +4,8 @@
 #define PYCLRENDER_LIGHT_SAMPLING_H
 
 #include "scene.h"
+#include "frame.h"
+#include "sampling.h"
 
 typedef struct {
     float3 wi;       /* unit direction from the shading point to the light */
@@ -11,6 +13,8 @@ typedef struct {
     float3 L;        /* radiance (or intensity / dist^2 for delta lights) arriving along wi */
     float pdf;       /* solid-angle pdf including the light choice; 0 marks no sample */
     int delta;       /* point and spot lights cannot be hit by BSDF sampling: no MIS */
+    int target;      /* >= 0: a direction in a sphere light's cone; the sample counts only if the
+                        closest hit along wi is that light's front (else shadow-test to dist) */
 } light_sample_t;
 
 /* Environment radiance arriving from world direction d (0 when the scene has none). */
@@ -69,10 +73,36 @@ inline float area_light_pdf(__global const light_t *l, float dist, float cos_l)
     return cos_l > 0.0f ? l->pmf / l->area * dist * dist / cos_l : 0.0f;
 }
 
+/* 1 - cos of the cone that sphere light l subtends at p, or 0 when l is no sphere or p is
+ * inside it (then it is sampled by area). The light's triangles are inscribed in the sphere, so
+ * every direction that reaches them lies in the cone: the cone's pdf is theirs. */
+inline float sphere_light_cone(__global const light_t *l, float3 p, float3 *axis, float *dist)
+{
+    const float r = l->position[3];
+    if (!(r > 0.0f)) return 0.0f;
+    const float3 to = (float3)(l->position[0], l->position[1], l->position[2]) - p;
+    const float d2 = dot(to, to), s2 = r * r / d2;
+    if (!(s2 < 0.999f)) return 0.0f;
+    *dist = sqrt(d2);
+    *axis = to / *dist;
+    return s2 / (1.0f + sqrt(1.0f - s2));
+}
+
+/* Solid-angle pdf of light_sample() choosing the point that a ray from p met at distance dist on
+ * area light l (cosine cos_l there). */
+inline float area_light_pdf_from(__global const light_t *l, float3 p, float dist, float cos_l)
+{
+    float3 axis;
+    float dc;
+    const float omc = sphere_light_cone(l, p, &axis, &dc);
+    if (omc > 0.0f) return cos_l > 0.0f ? l->pmf * 0.5f / (LIGHTS_PI * omc) : 0.0f;
+    return area_light_pdf(l, dist, cos_l);
+}
+
 inline light_sample_t light_sample(const scene_t *S, float3 p, float3 u)
 {
     light_sample_t ls;
-    ls.pdf = 0.0f; ls.delta = 0; ls.dist = INFINITY;
+    ls.pdf = 0.0f; ls.delta = 0; ls.dist = INFINITY; ls.target = -1;
     ls.wi = (float3)(0.0f, 0.0f, 1.0f); ls.L = (float3)(0.0f);
     if (S->n_lights == 0) return ls;
     const int li = cdf_find(S->light_cdf, S->n_lights, u.x);
@@ -80,7 +110,18 @@ inline light_sample_t light_sample(const scene_t *S, float3 p, float3 u)
     /* rescale u.x within the chosen bin: one uniform picks the light and the triangle */
     const float c0 = S->light_cdf[li], c1 = S->light_cdf[li + 1];
     const float ux = clamp((u.x - c0) / fmax(c1 - c0, 1e-30f), 0.0f, 0.99999994f);
-    if (l->kind == LIGHT_AREA) {
+    float3 axis;
+    float dc;
+    const float omc = l->kind == LIGHT_AREA ? sphere_light_cone(l, p, &axis, &dc) : 0.0f;
+    if (omc > 0.0f) {   /* sphere light: uniform in the cone it subtends */
+        float pdf;
+        const float3 w = sample_cone((float2)(ux, u.y), omc, &pdf);
+        ls.wi = frame_to_world(frame_from_normal(axis), w);
+        ls.dist = dc + l->position[3];
+        ls.L = light_rgb(l);
+        ls.pdf = l->pmf * pdf;
+        ls.target = li;
+    } else if (l->kind == LIGHT_AREA) {
         __global const float *cdf = S->light_prim_cdf + l->cdf_first;
         const int k = cdf_find(cdf, l->count, ux);
         const int prim = S->light_prims[l->first + k];

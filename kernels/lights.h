@@ -21,7 +21,7 @@
 
 typedef struct {
     float radiance[4];   /* area: emitted radiance; point/spot: intensity; env: constant * scale */
-    float position[4];   /* point, spot */
+    float position[4];   /* point, spot; a sphere light (area): centre and radius (else 0) */
     float direction[4];  /* spot axis (unit) */
     float cos_cutoff;    /* spot: no light beyond this cone */
     float cos_beam;      /* spot: full intensity inside this cone */

@@ -43,6 +43,7 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
     float3 beta = (float3)(1.0f);        /* path throughput */
     float3 beta_glossy = (float3)(0.0f); /* the same through the first hit's glossy lobe */
     float prev_pdf = 0.0f;               /* BSDF pdf of the last bounce (for MIS) */
+    float3 prev_p = o;                   /* the last bounce's point (sphere lights' cones) */
     for (int depth = 0;; ++depth) {
         surface_t s;
         *n_rays += 1u;
@@ -58,7 +59,8 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
             __global const light_t *l = S->lights + s.light;
             Le = light_rgb(l);
             if (depth > 0)
-                w = pt_power_heuristic(prev_pdf, area_light_pdf(l, s.t, dot(s.ng, -d)));
+                w = pt_power_heuristic(prev_pdf,
+                                       area_light_pdf_from(l, prev_p, s.t, dot(s.ng, -d)));
         }
         if (depth == 0) {
             out.beauty += Le;
@@ -85,7 +87,15 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
                 const float3 so = scene_offset(S, &s, ls.wi);
                 const float tmax = isinf(ls.dist) ? INFINITY : ls.dist * (1.0f - 1e-4f) - S->eps;
                 *n_rays += 1u;
-                if (!scene_occluded(S, so, ls.wi, tmax)) {
+                int visible;
+                if (ls.target >= 0) {   /* a direction towards a sphere light: did it reach it? */
+                    surface_t q;
+                    visible = scene_intersect(S, so, ls.wi, 0.0f, tmax, &q) && q.front
+                              && q.light == ls.target;
+                } else {
+                    visible = !scene_occluded(S, so, ls.wi, tmax);
+                }
+                if (visible) {
                     const float wl = ls.delta ? 1.0f
                                    : pt_power_heuristic(ls.pdf, bsdf_pdf(&m, wi, wo));
                     const float3 c = beta * fr * ls.L * (wi.z * wl / ls.pdf);
@@ -109,6 +119,7 @@ inline pt_sample_t pt_trace(const scene_t *S, float3 o, float3 d, rng_t *r, int 
         else beta_glossy *= (fd + fg) * k;
         beta *= (fd + fg) * k;
         prev_pdf = pdf;
+        prev_p = s.p;
         o = scene_offset(S, &s, wi_world);
         d = wi_world;
 

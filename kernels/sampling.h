@@ -22,6 +22,7 @@
 #define SAMPLE_PHONG 2
 #define SAMPLE_WARD 3
 #define SAMPLE_GGX 4
+#define SAMPLE_CONE 5
 
 inline float3 reflect_local(float3 wo) { return (float3)(-wo.x, -wo.y, wo.z); }
 
@@ -189,7 +190,31 @@ inline float3 sample_ggx(float2 u, float3 wo, float alpha, float *pdf)
     return wi;
 }
 
-/* ---- dispatch by kind (param: Phong exponent, Ward or GGX alpha; unused otherwise) ----------- */
+/* ---- uniform cone around z of half-angle theta_max, param = 1 - cos(theta_max) in (0, 2] ------
+ * (the solid angle a sphere subtends). 1 - cos theta = (x^2 + y^2) / (1 + z) for unit w keeps
+ * full precision for the tiny cones of small, distant lights, where 1 - z cancels. */
+
+inline float cone_one_minus_cos(float3 w)
+{
+    return w.z > 0.0f ? (w.x * w.x + w.y * w.y) / (1.0f + w.z) : 1.0f - w.z;
+}
+
+inline float pdf_cone(float3 w, float omc)
+{
+    return cone_one_minus_cos(w) <= omc ? 0.5f * SAMPLING_INV_PI / omc : 0.0f;
+}
+
+inline float3 sample_cone(float2 u, float omc, float *pdf)
+{
+    const float t = u.x * omc;                          /* 1 - cos theta */
+    const float z = 1.0f - t;
+    const float r = sqrt(fmax(0.0f, t * (2.0f - t)));   /* sin theta */
+    const float phi = 2.0f * SAMPLING_PI * u.y;
+    *pdf = 0.5f * SAMPLING_INV_PI / omc;
+    return (float3)(r * cos(phi), r * sin(phi), z);
+}
+
+/* ---- dispatch by kind (param: Phong exponent, Ward or GGX alpha, cone 1 - cos; else unused) -- */
 
 inline float3 sample_direction(int kind, float2 u, float3 wo, float param, float *pdf)
 {
@@ -199,6 +224,7 @@ inline float3 sample_direction(int kind, float2 u, float3 wo, float param, float
     case SAMPLE_PHONG: return sample_phong(u, wo, param, pdf);
     case SAMPLE_WARD: return sample_ward(u, wo, param, pdf);
     case SAMPLE_GGX: return sample_ggx(u, wo, param, pdf);
+    case SAMPLE_CONE: return sample_cone(u, param, pdf);
     default: *pdf = 0.0f; return (float3)(0.0f);
     }
 }
@@ -211,6 +237,7 @@ inline float pdf_direction(int kind, float3 wi, float3 wo, float param)
     case SAMPLE_PHONG: return pdf_phong(wi, wo, param);
     case SAMPLE_WARD: return pdf_ward(wi, wo, param);
     case SAMPLE_GGX: return pdf_ggx(wi, wo, param);
+    case SAMPLE_CONE: return pdf_cone(wi, param);
     default: return 0.0f;
     }
 }

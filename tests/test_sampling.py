@@ -54,9 +54,12 @@ CASES = [Case("uniform_sphere"), Case("cosine_hemisphere"),
          Case("ward", 0.3, OBLIQUE), Case("ward", 0.1, NORMAL, 2.0, True),
          Case("ward", 0.02, OBLIQUE, 3.0, True),
          ggx_case(0.05, NORMAL), ggx_case(0.05, GRAZING), ggx_case(0.3, NORMAL),
-         ggx_case(0.3, GRAZING), ggx_case(0.8, NORMAL), ggx_case(0.8, GRAZING)]
+         ggx_case(0.3, GRAZING), ggx_case(0.8, NORMAL), ggx_case(0.8, GRAZING),
+         # cones of sphere lights: a wide one and a tiny one (rows warped to its axis)
+         Case("cone", 0.5, breaks=(np.arccos(0.5),)),
+         Case("cone", 0.002, warp=4.0, breaks=(np.arccos(1 - 0.002),))]
 # one routine a kind, through the kernels (PoCL and other real devices, not Oclgrind)
-DEVICE_CASES = [CASES[0], CASES[1], CASES[6], CASES[10], CASES[14]]
+DEVICE_CASES = [CASES[0], CASES[1], CASES[6], CASES[10], CASES[14], CASES[-1]]
 N_CHI2_TESTS = len(CASES) + len(DEVICE_CASES) + 1  # Sidak: every chi2 of this file (+ rejection)
 N_SAMPLES = 1_000_000
 

@@ -219,6 +219,31 @@ def sample_ggx_numpy(u: np.ndarray, wo: np.ndarray, alpha: float) -> tuple:
 
 # ---- registry: one place that knows each kind's id, references and parameter ---------------------
 
+# ---- uniform cone (the solid angle of a sphere light) ----------------------------------------------
+
+def _one_minus_cos(wi: np.ndarray) -> np.ndarray:
+    w = np.asarray(wi, dtype=np.float64)
+    x2y2 = w[..., 0] ** 2 + w[..., 1] ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(w[..., 2] > 0.0, x2y2 / (1.0 + w[..., 2]), 1.0 - w[..., 2])
+
+
+def pdf_cone_numpy(wi: np.ndarray, one_minus_cos: float) -> np.ndarray:
+    """1 / (2 pi (1 - cos theta_max)) inside the cone around z, else 0."""
+    inside = _one_minus_cos(wi) <= one_minus_cos
+    return np.where(inside, 0.5 * INV_PI / one_minus_cos, 0.0)
+
+
+def sample_cone_numpy(u: np.ndarray, one_minus_cos: float) -> tuple:
+    """Uniform directions in the cone around z with 1 - cos(theta_max) = ``one_minus_cos``."""
+    u = np.asarray(u, dtype=np.float64)
+    t = u[..., 0] * one_minus_cos
+    r = np.sqrt(np.maximum(t * (2.0 - t), 0.0))
+    c, s = _angles(u)
+    dirs = np.stack([r * c, r * s, 1.0 - t], axis=-1)
+    return dirs, np.full(t.shape, 0.5 * INV_PI / one_minus_cos)
+
+
 @dataclass(frozen=True)
 class Sampler:
     """A sampling routine: its id in sampling.h, numpy references and parameter rules."""
@@ -239,6 +264,8 @@ KINDS = {
     "phong": Sampler(2, sample_phong_numpy, pdf_phong_numpy, "exponent", True, False, False),
     "ward": Sampler(3, sample_ward_numpy, pdf_ward_numpy, "alpha", True, True),
     "ggx": Sampler(4, sample_ggx_numpy, pdf_ggx_numpy, "alpha", True, True),
+    "cone": Sampler(5, lambda u, wo, p: sample_cone_numpy(u, p),
+                    lambda wi, wo, p: pdf_cone_numpy(wi, p), "one_minus_cos"),
 }
 
 
@@ -256,6 +283,8 @@ def _check_param(s: Sampler, kind: str, param) -> float:
     if param is None:
         raise ValueError(f"param: {kind} needs its {s.param}")
     p = float(param)
+    if kind == "cone" and p > 2.0:
+        raise ValueError(f"param: cone one_minus_cos must lie in (0, 2], got {param!r}")
     if not np.isfinite(p) or p < 0.0 or (s.param_positive and p == 0.0):
         bound = "> 0" if s.param_positive else ">= 0"
         raise ValueError(f"param: {kind} {s.param} must be finite and {bound}, got {param!r}")

@@ -82,6 +82,7 @@ class DeviceScene:
             rec["kind"] = _KIND[e.kind]
             rec["radiance"][:3] = e.radiance
             rec["position"][:3] = e.position
+            rec["position"][3] = e.radius   # a sphere light's radius (kernels/lights.h)
             rec["direction"][:3] = e.direction
             if e.kind == "area":
                 tris = scene.emitter_triangles(i)

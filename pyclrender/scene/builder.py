@@ -35,6 +35,7 @@ class _Shape:
     material: int
     emission: Optional[tuple]
     signed_volume: float
+    sphere: Optional[tuple] = None   # (centre, radius) of a sphere light, world space
 
 
 def signed_volume(vertices: np.ndarray, triangles: np.ndarray) -> float:
@@ -81,7 +82,8 @@ class SceneBuilder:
         self._emitters.append(emitter)
 
     def add_mesh(self, name: str, vertices, triangles, material: str, *, transform=None,
-                 normals=None, emission=None, source: str = "") -> Optional[int]:
+                 normals=None, emission=None, source: str = "",
+                 sphere: Optional[tuple] = None) -> Optional[int]:
         """Add a triangle mesh (world space after ``transform``, a 4x4 matrix).
 
         Parameters
@@ -98,6 +100,8 @@ class SceneBuilder:
             Makes the shape an area light of this radiance.
         source : str
             File the mesh came from, named in messages.
+        sphere : (centre, radius), optional
+            World-space sphere that an emitting mesh is inscribed in (lights sample its cone).
 
         Returns the shape's index, or None when every triangle was degenerate (and dropped).
         """
@@ -154,7 +158,8 @@ class SceneBuilder:
         rgb = None if emission is None else area_light(emission).radiance
         self._shapes.append(_Shape(name, source or name, v32, t.astype(np.int32),
                                    None if n is None else n.astype(np.float32), mat, rgb,
-                                   signed_volume(v32, t)))
+                                   signed_volume(v32, t),
+                                   sphere if emission is not None else None))
         return len(self._shapes) - 1
 
     def build(self) -> Scene:
@@ -170,7 +175,7 @@ class SceneBuilder:
             e = -1
             if s.emission is not None:
                 e = len(emitters)
-                emitters.append(area_light(s.emission))
+                emitters.append(area_light(s.emission, *(s.sphere or ((0, 0, 0), 0.0))))
             verts.append(s.vertices)
             tris.append(s.triangles + v0)
             tmat.append(np.full(len(s.triangles), s.material, np.int32))

@@ -38,7 +38,9 @@ class Emitter:
 
     ``filename`` (environment only) is a lat-long EXR/HDR map whose texels are scaled by
     ``scale``; without it the environment is the constant ``radiance``. ``to_world`` (16 floats,
-    row-major) orients the environment map.
+    row-major) orients the environment map. An area light with ``radius`` > 0 is a sphere of
+    that radius around ``position`` whose triangles are inscribed in it: it is sampled by the
+    cone it subtends.
     """
 
     kind: str
@@ -50,6 +52,7 @@ class Emitter:
     filename: Optional[str] = None
     scale: float = 1.0
     to_world: tuple = field(default=IDENTITY16)
+    radius: float = 0.0
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -70,6 +73,11 @@ class Emitter:
         if not (np.isfinite(self.scale) and self.scale >= 0):
             raise SceneError(f"{label} scale must be finite and >= 0, got {self.scale!r}")
         object.__setattr__(self, "scale", float(self.scale))
+        if not (np.isfinite(self.radius) and self.radius >= 0) or (self.radius
+                                                                    and self.kind != "area"):
+            raise SceneError(f"{label} radius must be finite and >= 0 (area lights only), got "
+                             f"{self.radius!r}")
+        object.__setattr__(self, "radius", float(self.radius))
         if self.filename is not None and self.kind != "environment":
             raise SceneError(f"{label}: filename applies to environment emitters only")
         m = np.asarray(self.to_world, dtype=np.float64).reshape(-1)
@@ -91,9 +99,10 @@ class Emitter:
         raise SceneError(f"intensity_power() is for point and spot emitters, not {self.kind}")
 
 
-def area_light(radiance) -> Emitter:
-    """Diffuse emission ``radiance`` from the triangles of the shape that carries it."""
-    return Emitter("area", radiance=radiance)
+def area_light(radiance, center=(0.0, 0.0, 0.0), radius: float = 0.0) -> Emitter:
+    """Diffuse emission ``radiance`` from the triangles of the shape that carries it (a sphere
+    of ``radius`` around ``center`` when radius > 0, its triangles inscribed in it)."""
+    return Emitter("area", radiance=radiance, position=center, radius=radius)
 
 
 def point_light(position, intensity) -> Emitter:

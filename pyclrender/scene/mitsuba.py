@@ -155,6 +155,10 @@ class _Loader:
                                 p.get("nonlinear", False))
         self.unsupported(node)
 
+    def is_emitter(self, p: _Plugin) -> bool:
+        return any(c.tag == "emitter" or (c.tag == "ref" and c.get("id") in self.area_emitters)
+                   for c in p.objects)
+
     def resolve(self, p: _Plugin) -> Path:
         return self.files.resolve(p.get("filename", ""), p.node)
 
@@ -231,6 +235,7 @@ class _Loader:
             self.unsupported(node)
         p = _Plugin(node, self, common | extra[kind])
         material, emission, source = None, None, f"{node.src}:{node.line}"
+        sphere = None
         for c in p.objects:
             if c.tag == "ref" and c.get("id") in self.area_emitters and emission is None:
                 emission = self.area_emitters[c.get("id")]
@@ -260,12 +265,20 @@ class _Loader:
             radius = p.get("radius", 1.0)
             if radius <= 0:
                 raise SceneError(f"{p.where}: radius must be > 0, got {radius}")
-            v, f, n = shapes.sphere(p.get("center", (0, 0, 0)), radius, 3)
+            # finer for lights: the inscribed mesh emits a little less than the true sphere
+            v, f, n = shapes.sphere(p.get("center", (0, 0, 0)), radius,
+                                    4 if self.is_emitter(p) else 3)
+            lin = m[:3, :3]
+            k = abs(np.linalg.det(lin)) ** (1 / 3)
+            if np.allclose(lin.T @ lin, k * k * np.eye(3), rtol=1e-6, atol=1e-12):
+                # a similarity keeps it a sphere: lights sample the cone it subtends
+                sphere = (tuple(m[:3, :3] @ np.asarray(p.get("center", (0, 0, 0)), float)
+                                + m[:3, 3]), float(radius * k))
         else:
             v, f, n = getattr(shapes, kind)()
         name = node.get("id") or f"{kind}-line{node.line}"
         self.b.add_mesh(name, v, f, material, transform=m, normals=n, emission=emission,
-                        source=source)
+                        source=source, sphere=sphere)
 
     # --- emitters and sensor ----------------------------------------------------------------
     def area_emitter(self, node: Node) -> tuple:
