@@ -120,10 +120,16 @@ class DeviceScene:
                     rgb = np.full(3, e.scale, np.float32)
                     mean = mean_radiance(texels) * e.scale
                 rec["radiance"][:3] = rgb
-                # Power into the scene's bounding sphere: E = pi L over its surface 4 pi R^2.
-                power[i] = 4 * np.pi ** 2 * max(radius, 1e-6) ** 2 * mean
+                # Power the scene can receive: at most pi L on one side of every surface, and at
+                # most pi L over its bounding sphere (4 pi R^2); the sphere alone overstates a
+                # flat scene's share many times and starves its other lights.
+                power[i] = np.pi * mean * min(4 * np.pi * max(radius, 1e-6) ** 2,
+                                              float(areas.sum()))
         total = power.sum()
-        pmf = power / total if total > 0 else np.full(len(power), 1.0 / max(len(power), 1))
+        uniform = np.full(len(power), 1.0 / max(len(power), 1))
+        # Half by power, half uniform: a small bright light next to a large dim one (or an
+        # environment whose power is counted over the whole bounding sphere) is not starved.
+        pmf = 0.5 * power / total + 0.5 * uniform if total > 0 else uniform
         lights["pmf"] = pmf
         cdf = np.concatenate([[0.0], np.cumsum(pmf)])
         if len(pmf):
