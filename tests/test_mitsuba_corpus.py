@@ -219,7 +219,8 @@ def test_named_conductors_match_mitsubas_tables():
         assert np.allclose(np.array(p["k.value"]).reshape(-1), k, rtol=1e-4), name
 
 
-# Image means agree with Mitsuba's within these (the noise of 32x24 px at 64 spp is ~0.5 %).
+# Image means (leaving out the brightest 1 % of pixels, lights seen directly: their coverage noise
+# would dominate) agree with Mitsuba's within these; the noise at 64 spp is ~0.5 %.
 MEAN_TOLERANCE = {"veach_mis.xml": 0.03}
 
 
@@ -238,4 +239,4 @@ def test_corpus_scene_renders_like_mitsuba(name, tmp_path):
             figures, _, _ = compare_scene(rt, tmp_path / "s" / name, params, spp=64)
     finally:
         rt.close()
-    assert figures["mean_rel_diff"] < MEAN_TOLERANCE.get(name, 0.015), figures
+    assert figures["mean_rel_diff_quiet"] < MEAN_TOLERANCE.get(name, 0.015), figures

@@ -222,3 +222,35 @@ def test_environment_map_lighting_matches_quadrature(rt, tmp_path, rng):
     # pixel by pixel too (noise averages out less): within 10 % for most pixels
     rel = np.abs(got - want).max(axis=1) / want.max(axis=1)
     assert np.median(rel) < 0.05
+
+
+def _sphere_light_scene(radius_flag: bool, size: int):
+    b = SceneBuilder("sphere-light")
+    b.add_material(M.lambert("floor", 0.5))
+    b.add_material(M.lambert("black", 0.0))
+    v, t, _ = rectangle()
+    b.add_mesh("floor", v * 50, t, "floor")
+    R, h = 0.3, 1.5    # a sphere of radius R whose centre is h above the floor
+    sv, st, sn = sphere((0, 0, h), R, 4)
+    b.add_mesh("light", sv, st, "black", normals=sn, emission=10.0,
+               sphere=((0.0, 0.0, h), R) if radius_flag else None)
+    b.camera = Camera(eye=(0.0, -0.2, 1.0), target=(0, 0, 0), fov=1, width=size, height=size)
+    return b.build(), R, h
+
+
+def test_sphere_light_by_its_cone_matches_area_sampling_and_the_closed_form(rt):
+    """Right under a sphere light of radiance L, E = pi L sin^2(theta_max) (the inscribed mesh
+    subtends 0.3 % less); the cone sampler and plain area sampling agree, the cone with less noise."""
+    size, spp = (2, 16) if rt.oclgrind else (4, 2048)
+    cone_scene, R, h = _sphere_light_scene(True, size)
+    area_scene, _, _ = _sphere_light_scene(False, size)
+    assert cone_scene.emitters[0].radius == R and area_scene.emitters[0].radius == 0
+    cone = render(rt, cone_scene, spp=spp, seed=4).layers["beauty"]
+    area = render(rt, area_scene, spp=spp, seed=4).layers["beauty"]
+    if rt.oclgrind:
+        assert np.all(np.isfinite(cone)) and cone.mean() > 0
+        return
+    want = 0.5 / np.pi * np.pi * 10.0 * (R / h) ** 2
+    assert cone.mean() == pytest.approx(want, rel=0.01)
+    assert area.mean() == pytest.approx(want, rel=0.02)
+    assert cone.std() < 0.5 * area.std()

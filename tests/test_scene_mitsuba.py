@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from pyclrender.core.roughplastic import internal_reflectance
 from pyclrender.scene import SceneError, load_mitsuba_string, load_scene
 
 SENSOR = """
@@ -131,9 +132,12 @@ def test_bsdfs_refs_and_twosided():
     assert red.kind == "lambert" and red.diffuse == pytest.approx((0.8, 0.1, 0.1))
     assert metal.lobe == "ggx" and metal.fresnel == "none" and metal.alpha == pytest.approx(0.2)
     assert metal.specular == pytest.approx((0.9, 0.8, 0.5)) and not any(metal.diffuse)
-    f0 = ((1.5 - 1) / (1.5 + 1)) ** 2  # 0.04
-    assert plastic.kind == "layered-ggx" and plastic.specular == pytest.approx((f0,) * 3)
-    assert plastic.diffuse == pytest.approx((0.5 * (1 - f0),) * 3)
+    # Mitsuba's roughplastic: a dielectric coating of eta 1.5 (default alpha 0.1) over the base,
+    # whose record holds kd / ((1 - Fdr) eta^2) with Fdr the rough interface's from inside
+    assert plastic.kind == "layered-ggx" and plastic.fresnel == "dielectric"
+    assert plastic.exponent == pytest.approx(1.5) and plastic.specular == (1.0, 1.0, 1.0)
+    fdr = internal_reflectance(1.5, float(np.float32(0.1)))
+    assert plastic.diffuse == pytest.approx((0.5 / ((1 - fdr) * 2.25),) * 3, rel=1e-6)
     assert inline.diffuse == (0.25, 0.25, 0.25)
     assert [s.materials[sh.material].name for sh in s.shapes] == ["metal", "red", "plastic",
                                                                   names[3]]

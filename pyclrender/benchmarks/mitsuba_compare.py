@@ -7,7 +7,9 @@ seeds: the mean of the two is compared, and their difference measures each one's
 at that sample count.
 
 Figures (on luminance):
-  mean_rel_diff  |mean(ours) - mean(mitsuba)| / mean(mitsuba), over the image;
+  mean_rel_diff  |mean(ours) - mean(mitsuba)| / mean(mitsuba), over the image (and, as
+                 mean_rel_diff_quiet, over the pixels the noise ratio uses: a light seen directly
+                 in a few pixels makes the whole image's mean as noisy as those pixels);
   p95_block      95th percentile over 8x8 blocks of |ours - mitsuba| / mitsuba (block means);
   noise_ratio    our per-pixel noise over Mitsuba's at equal spp (root-mean-square of the
                  seed-to-seed differences), on the pixels not directly lit by a light (the
@@ -84,6 +86,20 @@ def render_ours(rt: Runtime, scene, spp: int, seed: int = 0) -> Render:
     return Render(images, seconds, spp, f"pyclrender ({rt.name})")
 
 
+def mitsuba_sensor(camera, spp: int):
+    """A Mitsuba perspective sensor of *our* camera, box filter, independent sampler."""
+    import mitsuba as mi
+
+    return mi.load_dict({
+        "type": "perspective", "fov": camera.fov, "fov_axis": "y",
+        "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.eye),
+                                                   target=list(camera.target),
+                                                   up=list(camera.up)),
+        "film": {"type": "hdrfilm", "width": camera.width, "height": camera.height,
+                 "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+        "sampler": {"type": "independent", "sample_count": spp}})
+
+
 def render_mitsuba(path, params: dict, camera, spp: int, seed: int = 0) -> Render:
     """Mitsuba's two renders of scene file ``path`` through ``camera`` (ours, box filter)."""
     ok, variant = mitsuba_status()
@@ -92,14 +108,7 @@ def render_mitsuba(path, params: dict, camera, spp: int, seed: int = 0) -> Rende
     import mitsuba as mi
 
     scene = mi.load_file(str(path), **{k: str(v) for k, v in params.items()})
-    sensor = mi.load_dict({
-        "type": "perspective", "fov": camera.fov, "fov_axis": "y",
-        "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.eye),
-                                                   target=list(camera.target),
-                                                   up=list(camera.up)),
-        "film": {"type": "hdrfilm", "width": camera.width, "height": camera.height,
-                 "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-        "sampler": {"type": "independent", "sample_count": spp}})
+    sensor = mitsuba_sensor(camera, spp)
     images, seconds = [], 0.0
     for k in range(2):
         t0 = time.perf_counter()
@@ -132,8 +141,10 @@ def compare_renders(ours: Render, ref: Render, mask: Optional[np.ndarray] = None
     nr = (ref.images[0] - ref.images[1]) @ LUMA
     noise_o = float(np.sqrt(np.mean(no[quiet] ** 2) / 2))
     noise_r = float(np.sqrt(np.mean(nr[quiet] ** 2) / 2))
+    q_o, q_r = float(lo[quiet].mean()), float(lr[quiet].mean())
     return {"mean_ours": mean_o, "mean_mitsuba": mean_r,
             "mean_rel_diff": abs(mean_o - mean_r) / max(mean_r, 1e-12),
+            "mean_rel_diff_quiet": abs(q_o - q_r) / max(q_r, 1e-12),
             "p95_block": float(np.quantile(blocks, 0.95)),
             "noise_ours": noise_o, "noise_mitsuba": noise_r,
             "noise_ratio": noise_o / noise_r if noise_r > 0 else float("inf"),

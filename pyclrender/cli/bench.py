@@ -24,6 +24,10 @@ def register(sub, add_device_option) -> None:
     r.add_argument("--size", type=int, default=128, help="image width and height (default 128)")
     r.add_argument("--spp", type=int, default=16, help="samples per pixel a run (default 16)")
     r.add_argument("--repeats", type=int, default=3)
+    r.add_argument("--xml", action="append", default=[], metavar="FILE",
+                   help="also a Mitsuba scene file, and Mitsuba 3 on it when installed "
+                        "(repeatable)")
+    r.add_argument("--no-builtin", action="store_true", help="only the --xml scenes")
     r.add_argument("--out", metavar="DIR", help="write DIR/render.csv")
     r.add_argument("--json", action="store_true")
     r.set_defaults(run=run_render)
@@ -162,7 +166,8 @@ def run_render(args) -> int:
     _positive(size=args.size, spp=args.spp, repeats=args.repeats)
     rt = get_runtime(args.device)
     try:
-        rows = bench_render(rt, args.size, args.spp, args.repeats)
+        rows = bench_render(rt, args.size, args.spp, args.repeats, args.xml,
+                            not args.no_builtin)
     finally:
         rt.close()
     return _report(rows, COLUMNS, args, "render",

@@ -441,7 +441,7 @@ def bench_sampling(rt: Runtime, n: int, alpha: float = 0.3, seed: int = 1) -> Ca
 # ---- selfchecks ----------------------------------------------------------------------------------
 
 SELFCHECK_PARAMS = {"uniform_sphere": None, "cosine_hemisphere": None, "phong": 20.0,
-                    "ward": 0.2, "ggx": 0.3}
+                    "ward": 0.2, "ggx": 0.3, "cone": 0.05}
 
 
 def well_conditioned(wi: np.ndarray, wo: np.ndarray) -> np.ndarray:
