@@ -75,7 +75,8 @@ def ggx_numpy(spec: np.ndarray, alpha: np.ndarray, fresnel: np.ndarray, wi: np.n
     dv = ggx_d_numpy(alpha, h) * g2 / (4.0 * wi[:, 2] * wo[:, 2])
     c = 0.5 * np.sqrt(np.einsum("ij,ij->i", h, h))
     schlick = np.broadcast_to(np.asarray(fresnel) == FRESNEL_SCHLICK, c.shape)[:, None]
-    f = np.where(schlick, schlick_numpy(spec, c), spec)
+    f = np.where(schlick, schlick_numpy(spec, c), spec) if schlick.any() else \
+        np.broadcast_to(spec, (len(c), 3))
     if eta is not None:
         coated = np.broadcast_to(np.asarray(fresnel) == FRESNEL_DIELECTRIC, c.shape)[:, None]
         fd = fresnel_dielectric_numpy(c, np.where(coated[:, 0], eta, 1.5))[:, None]

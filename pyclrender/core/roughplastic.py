@@ -16,7 +16,7 @@ import numpy as np
 from .brdf import directional_albedo, ggx_numpy
 from .material import ETA_MAX, FRESNEL_DIELECTRIC, Color, _rgb, _roughness, ggx_coated
 
-_NODES = 16   # Gauss-Legendre nodes in cos(theta), half each side of the critical angle
+_NODES = 12   # Gauss-Legendre nodes in cos(theta), half each side of the critical angle
 
 
 @lru_cache(maxsize=256)
