@@ -90,7 +90,8 @@ inline float3 brdf_ggx(float3 spec, float alpha, int fresnel, float eta, float3 
     const float dv = d / (2.0f * (qi * wo.z + qo * wi.z));
     float3 f = spec;
     if (fresnel == FRESNEL_SCHLICK) f = brdf_schlick(spec, 0.5f * sqrt(hh));
-    else if (fresnel == FRESNEL_DIELECTRIC) f = spec * brdf_fresnel_dielectric(0.5f * sqrt(hh), eta);
+    else if (fresnel == FRESNEL_DIELECTRIC)
+        f = spec * brdf_fresnel_dielectric(0.5f * sqrt(hh), eta);
     return f * dv;
 }
 

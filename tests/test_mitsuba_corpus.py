@@ -5,6 +5,7 @@ Without Mitsuba the comparisons skip with the reason."""
 import json
 import shutil
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +14,6 @@ from pyclrender.cli import main
 from pyclrender.scene import SceneError, load_mitsuba_string, load_scene
 from pyclrender.scene.serialized import load_serialized, write_serialized
 from pyclrender.scene.spectra import CONDUCTORS, conductor_f0, parse_spectrum, spectrum_to_rgb
-
-from pathlib import Path
 
 DATA = Path(__file__).parent / "data" / "mitsuba"
 CORPUS = sorted(p.name for p in DATA.glob("*.xml"))
@@ -109,7 +108,8 @@ def test_fov_axis_variants():
     assert np.tan(np.radians(fov("x", 40, 20)) / 2) == pytest.approx(t / 2)
     assert fov("smaller", 40, 20) == pytest.approx(60)            # y is the smaller side
     assert np.tan(np.radians(fov("larger", 40, 20)) / 2) == pytest.approx(t / 2)
-    assert np.tan(np.radians(fov("diagonal", 40, 20)) / 2) == pytest.approx(t * 20 / np.hypot(40, 20))
+    diagonal = np.tan(np.radians(fov("diagonal", 40, 20)) / 2)
+    assert diagonal == pytest.approx(t * 20 / np.hypot(40, 20))
     with pytest.raises(SceneError, match="fov_axis 'z' is unknown"):
         fov("z", 4, 4)
 
@@ -192,9 +192,7 @@ def test_cameras_match_mitsubas_reading():
         assert np.allclose(m[:3, 3], ours.eye, atol=1e-5), name
         fwd = np.subtract(ours.target, ours.eye)
         assert np.allclose(m[:3, 2], fwd / np.linalg.norm(fwd), atol=1e-5), name
-        x_fov = float(mi.traverse(sensor)["x_fov"][0] if hasattr(mi.traverse(sensor)["x_fov"],
-                                                                  "__len__")
-                      else mi.traverse(sensor)["x_fov"])
+        x_fov = float(np.asarray(mi.traverse(sensor)["x_fov"], dtype=float).reshape(-1)[0])
         ours_x = 2 * np.degrees(np.arctan(np.tan(np.radians(ours.fov) / 2) * ours.aspect))
         assert ours_x == pytest.approx(x_fov, rel=1e-4), name
 

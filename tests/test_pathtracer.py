@@ -240,7 +240,7 @@ def _sphere_light_scene(radius_flag: bool, size: int):
 
 def test_sphere_light_by_its_cone_matches_area_sampling_and_the_closed_form(rt):
     """Right under a sphere light of radiance L, E = pi L sin^2(theta_max) (the inscribed mesh
-    subtends 0.3 % less); the cone sampler and plain area sampling agree, the cone with less noise."""
+    subtends 0.3 % less); the cone sampler and plain area sampling agree, the cone less noisy."""
     size, spp = (2, 16) if rt.oclgrind else (4, 2048)
     cone_scene, R, h = _sphere_light_scene(True, size)
     area_scene, _, _ = _sphere_light_scene(False, size)

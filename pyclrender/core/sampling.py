@@ -219,7 +219,7 @@ def sample_ggx_numpy(u: np.ndarray, wo: np.ndarray, alpha: float) -> tuple:
 
 # ---- registry: one place that knows each kind's id, references and parameter ---------------------
 
-# ---- uniform cone (the solid angle of a sphere light) ----------------------------------------------
+# ---- uniform cone (the solid angle of a sphere light) ------------------------------------------
 
 def _one_minus_cos(wi: np.ndarray) -> np.ndarray:
     w = np.asarray(wi, dtype=np.float64)

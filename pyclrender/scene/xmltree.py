@@ -61,7 +61,8 @@ def substitute(node: Node, params: dict, source: str) -> None:
         def repl(m, key=key):
             name = m.group(1)
             if name not in params:
-                raise SceneError(f"{node.src or source}:{node.line}: <{node.tag} {key}=\"{value}\">: "
+                raise SceneError(f"{node.src or source}:{node.line}: <{node.tag} "
+                                 f"{key}=\"{value}\">: "
                                  f"parameter ${name} has no <default> and no value given")
             return str(params[name])
         node.attrs[key] = _PARAM.sub(repl, value)
