@@ -238,3 +238,24 @@ def test_corpus_scene_renders_like_mitsuba(name, tmp_path):
     finally:
         rt.close()
     assert figures["mean_rel_diff_quiet"] < MEAN_TOLERANCE.get(name, 0.015), figures
+
+
+def test_comparison_figures_on_synthetic_renders():
+    """The figures of compare on images with known answers (no Mitsuba needed): a 2 % brighter
+    image, twice the noise, and a crop."""
+    from pyclrender.benchmarks.mitsuba_compare import Render, compare_renders, crop_mask
+
+    g = np.random.default_rng(5)
+    base = np.ones((64, 64, 3)) * np.linspace(0.5, 1.5, 64)[None, :, None]
+    ref = Render([base + 0.01 * g.normal(size=base.shape) for _ in range(2)], 1.0, 16, "ref")
+    ours = Render([1.02 * base + 0.02 * g.normal(size=base.shape) for _ in range(2)], 1.0, 16,
+                  "ours")
+    f = compare_renders(ours, ref)
+    assert f["mean_rel_diff"] == pytest.approx(0.02, abs=1e-3)
+    assert 0.02 <= f["p95_block"] < 0.025   # 2 %, plus the blocks' own noise
+    assert f["noise_ratio"] == pytest.approx(2.0, rel=0.05)
+    half = crop_mask((64, 64), (0, 0, 32, 64))
+    assert compare_renders(ref, ref, half)["mean_rel_diff"] == 0.0
+    assert compare_renders(ours, ref, half)["mean_ours"] < f["mean_ours"]  # the darker half
+    with pytest.raises(ValueError, match="does not lie inside"):
+        crop_mask((64, 64), (0, 0, 65, 10))

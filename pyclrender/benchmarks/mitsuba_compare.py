@@ -157,10 +157,23 @@ def compare_renders(ours: Render, ref: Render, mask: Optional[np.ndarray] = None
             "ours": ours.label, "mitsuba": ref.label}
 
 
+def crop_mask(shape: tuple, crop: Optional[tuple]) -> Optional[np.ndarray]:
+    """Pixels (H, W) inside ``crop`` = (x0, y0, x1, y1), half-open, or None for all."""
+    if crop is None:
+        return None
+    x0, y0, x1, y1 = crop
+    if not (0 <= x0 < x1 <= shape[1] and 0 <= y0 < y1 <= shape[0]):
+        raise ValueError(f"crop {crop} does not lie inside the {shape[1]}x{shape[0]} image")
+    mask = np.zeros(shape, bool)
+    mask[y0:y1, x0:x1] = True
+    return mask
+
+
 def compare_scene(rt: Runtime, path, params: Optional[dict] = None, spp: int = 64,
                   width: Optional[int] = None, height: Optional[int] = None,
-                  seed: int = 0) -> tuple:
-    """(figures, our Render, Mitsuba's Render) for the scene file ``path``."""
+                  seed: int = 0, crop: Optional[tuple] = None) -> tuple:
+    """(figures, our Render, Mitsuba's Render) for the scene file ``path``; ``crop`` limits the
+    figures to a pixel box (x0, y0, x1, y1), e.g. the glossy plates of Veach's scene."""
     params = dict(params or {})
     scene = load_scene(path, **params)
     if width or height:
@@ -168,9 +181,10 @@ def compare_scene(rt: Runtime, path, params: Optional[dict] = None, spp: int = 6
         w = width or max(1, round(height * cam.aspect))
         h = height or max(1, round(width / cam.aspect))
         scene = scene.with_resolution(w, h)
+    mask = crop_mask((scene.camera.height, scene.camera.width), crop)
     ref = render_mitsuba(Path(path), params, scene.camera, spp, seed)
     ours = render_ours(rt, scene, spp, seed)
-    return compare_renders(ours, ref), ours, ref
+    return compare_renders(ours, ref, mask), ours, ref
 
 
 def write_figures(out_stem, ours: Render, ref: Render, exposure: float = 0.0) -> tuple:

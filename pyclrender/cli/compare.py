@@ -21,6 +21,8 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--height", type=int, help="image height (default: the scene's)")
     p.add_argument("-D", dest="define", action="append", default=[], metavar="NAME=VALUE",
                    help="a scene parameter ($NAME) for both renderers; repeatable")
+    p.add_argument("--crop", type=int, nargs=4, metavar=("X0", "Y0", "X1", "Y1"),
+                   help="figures over this pixel box only (half-open), e.g. glossy plates")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
     p.add_argument("-o", "--output", default="compare",
@@ -47,8 +49,11 @@ def run(args) -> int:
     params = scene_parameters(args.define, args.scene)
     rt = get_runtime(args.device)
     try:
-        figures, ours, ref = compare_scene(rt, args.scene, params, args.spp, args.width,
-                                           args.height, args.seed)
+        try:
+            figures, ours, ref = compare_scene(rt, args.scene, params, args.spp, args.width,
+                                               args.height, args.seed, args.crop)
+        except ValueError as exc:
+            raise UsageError(f"--crop: {exc}") from None
     finally:
         rt.close()
     side, diff = write_figures(args.output, ours, ref, args.exposure)
