@@ -127,10 +127,11 @@ class DeviceScene:
                                               float(areas.sum()))
         total = power.sum()
         uniform = np.full(len(power), 1.0 / max(len(power), 1))
-        # A quarter by power, three quarters uniform (Mitsuba: all uniform): power alone starves
-        # a light whose estimated power is small but which lights what the camera sees (on
-        # Veach's MIS scene, noise 1.33x Mitsuba's at half-and-half, 1.16x at this mix).
-        pmf = 0.25 * power / total + 0.75 * uniform if total > 0 else uniform
+        # A tenth by power, the rest uniform (Mitsuba: all uniform): power alone starves a light
+        # whose estimated power is small but which lights what the camera sees. Noise on
+        # Veach's MIS scene against Mitsuba's (whole image / plates): half and half 1.33 / -,
+        # a quarter 1.16 / 1.34, a tenth 1.08 / 1.24, uniform 1.07 / 1.22.
+        pmf = 0.1 * power / total + 0.9 * uniform if total > 0 else uniform
         lights["pmf"] = pmf
         cdf = np.concatenate([[0.0], np.cumsum(pmf)])
         if len(pmf):
