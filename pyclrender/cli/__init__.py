@@ -12,9 +12,11 @@ from typing import Optional, Sequence
 from .. import __version__
 from ..device import DeviceChoiceError, KernelBuildError, NoOpenCLError
 from ..scene.errors import SceneError
-from . import animation, bench, compress, devices, precompute, relight, render, selfcheck, view
+from . import (animation, bench, compare, compress, devices, precompute, relight, render,
+               selfcheck, view)
 
-COMMANDS = (devices, selfcheck, render, precompute, animation, compress, relight, view, bench)
+COMMANDS = (devices, selfcheck, render, compare, precompute, animation, compress, relight, view,
+            bench)
 
 
 class UsageError(ValueError):

@@ -82,6 +82,7 @@ class DeviceScene:
             rec["kind"] = _KIND[e.kind]
             rec["radiance"][:3] = e.radiance
             rec["position"][:3] = e.position
+            rec["position"][3] = e.radius   # a sphere light's radius (kernels/lights.h)
             rec["direction"][:3] = e.direction
             if e.kind == "area":
                 tris = scene.emitter_triangles(i)
@@ -119,10 +120,18 @@ class DeviceScene:
                     rgb = np.full(3, e.scale, np.float32)
                     mean = mean_radiance(texels) * e.scale
                 rec["radiance"][:3] = rgb
-                # Power into the scene's bounding sphere: E = pi L over its surface 4 pi R^2.
-                power[i] = 4 * np.pi ** 2 * max(radius, 1e-6) ** 2 * mean
+                # Power the scene can receive: at most pi L on one side of every surface, and at
+                # most pi L over its bounding sphere (4 pi R^2); the sphere alone overstates a
+                # flat scene's share many times and starves its other lights.
+                power[i] = np.pi * mean * min(4 * np.pi * max(radius, 1e-6) ** 2,
+                                              float(areas.sum()))
         total = power.sum()
-        pmf = power / total if total > 0 else np.full(len(power), 1.0 / max(len(power), 1))
+        uniform = np.full(len(power), 1.0 / max(len(power), 1))
+        # A tenth by power, the rest uniform (Mitsuba: all uniform): power alone starves a light
+        # whose estimated power is small but which lights what the camera sees. Noise on
+        # Veach's MIS scene against Mitsuba's (whole image / plates): half and half 1.33 / -,
+        # a quarter 1.16 / 1.34, a tenth 1.08 / 1.24, uniform 1.07 / 1.22.
+        pmf = 0.1 * power / total + 0.9 * uniform if total > 0 else uniform
         lights["pmf"] = pmf
         cdf = np.concatenate([[0.0], np.cumsum(pmf)])
         if len(pmf):

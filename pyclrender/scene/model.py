@@ -68,6 +68,9 @@ class Scene:
         Shading normals; a zero row means "use the geometric normal".
     shapes : list of ShapeInfo
     name : str
+    spp, max_depth : int or None
+        What the scene file asks a renderer for (Mitsuba's sampler ``sample_count`` and the
+        integrator's depth, in bounces after the camera hit), when it says.
     """
 
     vertices: np.ndarray
@@ -81,6 +84,8 @@ class Scene:
     shapes: tuple = ()
     name: str = "scene"
     animation: Optional[object] = None
+    spp: Optional[int] = None
+    max_depth: Optional[int] = None
 
     @property
     def n_triangles(self) -> int:
@@ -142,7 +147,7 @@ class Scene:
         return Scene(self.vertices, self.triangles, self.triangle_material,
                      self.triangle_emitter, self.materials, self.emitters,
                      self.camera.with_resolution(width, height), self.normals, self.shapes,
-                     self.name, self.animation)
+                     self.name, self.animation, self.spp, self.max_depth)
 
     def at_frame(self, t: float) -> "Scene":
         """The static scene of frame ``t``: animated shapes moved from their rest pose, the
@@ -173,4 +178,4 @@ class Scene:
             cam = Camera(tuple(eye), tuple(target), tuple(up), cam.fov, cam.width, cam.height)
         return Scene(verts, self.triangles, self.triangle_material, self.triangle_emitter,
                      self.materials, self.emitters, cam, normals, self.shapes,
-                     f"{self.name}", None)
+                     f"{self.name}", None, self.spp, self.max_depth)
