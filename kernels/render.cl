@@ -26,7 +26,11 @@ __kernel void render_pass(SCENE_PARAMS, __global const float *cam, const int wid
     uint n_rays = 0;
     for (int s = 0; s < spp; ++s) {
         rng_t r = rng_make(seed_lo, seed_hi, pixel, 0u, sample0 + (uint)s);
-        const float2 j = rng_next2(&r);
+        float2 j = rng_next2(&r);
+#ifdef PT_PIXEL_CENTRE
+        j = (float2)(0.5f);   /* point-sampled pixels (one ray direction a pixel, as a deep
+                               * framebuffer's view samples): references for caches of them */
+#endif
         const float sx = 2.0f * ((float)x + j.x) / (float)width - 1.0f;
         const float sy = 1.0f - 2.0f * ((float)y + j.y) / (float)height;
         const float3 d = normalize(fwd + sx * right + sy * up);

@@ -2,6 +2,11 @@
 only emitters (the scene's own lights switched off), rendered to direct light plus exactly one
 bounce (``max_depth = 2``): the total-error reference of animation relighting.
 
+Every sample goes through its pixel's centre, as the view samples (one first hit a pixel) do: a
+jittered, box-filtered reference differs from point-sampled pixels at every silhouette and shadow
+edge (at 64 x 36 that alone was a 23 % relative RMSE of the direct light and most of the
+indirect's distance to the dense tensor).
+
 Point and spot lights map to the renderer's own (same spot falloff); an area light becomes an
 emissive rectangle with a black backing, which, unlike the run-time light, is geometry: it can
 shadow (a difference the comparison includes)."""
@@ -62,4 +67,4 @@ def scene_with_lights(frame_scene, lights, t: float):
 def path_traced_one_bounce(rt, frame_scene, lights, t: float, spp: int, seed: int = 0) -> dict:
     """Layers of the path tracer (direct, and indirect after exactly one more bounce)."""
     scene = scene_with_lights(frame_scene, lights, t)
-    return PathTracer(rt, scene, seed=seed, max_depth=2).run(spp=spp).layers
+    return PathTracer(rt, scene, seed=seed, max_depth=2, pixel_centres=True).run(spp=spp).layers

@@ -124,7 +124,7 @@ def bench_dti(rt: Runtime, scene_name: str, out: Path, quick: bool = True,
     # the reference's own noise, which is subtracted from the squared errors (as bench glossy)
     pick = [frames[int(round(x))] for x in np.linspace(0, len(frames) - 1, cfg["path_frames"])]
     halves = {}
-    pt_file = cache / f"{tag}_path{cfg['spp']}.npz"
+    pt_file = cache / f"{tag}_path{cfg['spp']}_centres.npz"   # pixel-centre references
     if pt_file.is_file():
         z = np.load(pt_file)
         halves = {(i, t, h): z[f"l{i}_f{t}_h{h}"] for i in range(len(lights)) for t in pick

@@ -52,10 +52,15 @@ class PathTracer:
         Bounces after the first hit at most (Russian roulette from the third).
     spp_per_pass : int, default=4
         Samples per pixel in one kernel launch.
+    pixel_centres : bool, default=False
+        Trace every sample through its pixel's centre instead of a point jittered over the
+        pixel: the reference for methods that shade one view sample a pixel (a deep
+        framebuffer, as animation relighting's), whose pixels are point samples, not box-filtered.
     """
 
     def __init__(self, rt: Runtime, scene, seed: int = 0, max_depth: int = DEFAULT_MAX_DEPTH,
-                 spp_per_pass: int = 4, device_scene: Optional[DeviceScene] = None):
+                 spp_per_pass: int = 4, device_scene: Optional[DeviceScene] = None,
+                 pixel_centres: bool = False):
         if max_depth < 0:
             raise ValueError(f"max_depth must be >= 0, got {max_depth}")
         if spp_per_pass < 1:
@@ -72,7 +77,9 @@ class PathTracer:
         self._out = [cl.Buffer(rt.ctx, mf.WRITE_ONLY, n * 12) for _ in range(5)]
         self._out.append(cl.Buffer(rt.ctx, mf.WRITE_ONLY, n * 4))
         self._rays = cl.Buffer(rt.ctx, mf.WRITE_ONLY, n * 4)
-        self._knl = rt.kernel("render.cl", "render_pass")
+        self.pixel_centres = bool(pixel_centres)
+        self._knl = rt.kernel("render.cl", "render_pass",
+                              ("PT_PIXEL_CENTRE",) if self.pixel_centres else ())
         self._sum = {k: np.zeros((n, 3 if k != "depth" else 1)) for k in LAYERS}
         self.spp, self.rays, self.seconds = 0, 0, 0.0
 
@@ -127,7 +134,8 @@ class PathTracer:
             img = (self._sum[k] / max(self.spp, 1)).astype(np.float32)
             layers[k] = img.reshape(h, w) if k == "depth" else img.reshape(h, w, 3)
         return RenderResult(layers, self.spp, self.seconds, self.rays, self.seed, self.rt.name,
-                            {"integrator": "path", "max_depth": self.max_depth})
+                            {"integrator": "path", "max_depth": self.max_depth,
+                             "pixel_centres": self.pixel_centres})
 
 
 def render(rt: Runtime, scene, spp: Optional[int] = None, seconds: Optional[float] = None,
