@@ -25,6 +25,9 @@ VIEW_DTYPE = np.dtype([("position", np.float32, 3), ("normal", np.float32, 3),
                        ("material", np.int32), ("shape", np.int32), ("depth", np.float32)])
 
 
+GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+
+
 @dataclass(frozen=True)
 class Gathers:
     """N gather samples in object space: triangle (N,), barycentrics (N, 2), area weight at rest
@@ -76,11 +79,20 @@ def gather_samples(scene, n: int, seed: int = 0) -> Gathers:
     normals, areas = triangle_normals(scene.vertices, scene.triangles)
     cdf = np.cumsum(areas)
     total = float(cdf[-1])
-    u = (np.arange(n) + rng.uniform(size=n)) / n * total   # one stratum of area per gather
+    # A randomly shifted 2-D Fibonacci lattice over (area along the triangle list, [0, 1)): the
+    # first coordinate picks the triangle and, by its place inside the triangle's share, the
+    # first warp coordinate; the second is the golden-ratio sequence. Inside a large triangle
+    # (a Cornell wall is two) the gathers are then evenly spread, not i.i.d. uniform: each acts
+    # as a virtual point light, and clumps and holes were half the gather discretisation's
+    # variance (cornell-animated, 512 gathers: the relit indirect's rms spread across gather
+    # sets 11-37 % i.i.d., 5-19 % lattice).
+    i = np.arange(n)
+    u = (i + rng.uniform()) / n * total
     tri = np.minimum(np.searchsorted(cdf, u, side="right"), len(areas) - 1).astype(np.int32)
-    r1, r2 = rng.uniform(size=n), rng.uniform(size=n)
+    r1 = np.clip((u - (cdf[tri] - areas[tri])) / np.maximum(areas[tri], 1e-300), 0.0, 1.0)
+    r2 = (i * GOLDEN + rng.uniform()) % 1.0
     s = np.sqrt(r1)
-    bary = np.stack([s * (1 - r2), s * r2], axis=1)         # uniform on the triangle
+    bary = np.stack([s * (1 - r2), s * r2], axis=1)         # area-preserving square -> triangle
     weight = np.full(n, total / n)
     pos = points_on(scene.vertices, scene.triangles, tri, bary)
     lo, hi = scene.bounds()
