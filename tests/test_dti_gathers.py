@@ -26,3 +26,24 @@ def test_gathers_fill_each_wall_evenly():
             worst = max(worst, abs(inside.sum() - want) / max(np.sqrt(want), 1.0))
     # i.i.d. points: ~N(0, 1) in these units, so the worst of 32 is about 2
     assert worst < 1.1, worst   # lattice: 0.70 here; i.i.d. (the old sampler): 1.86
+
+
+def test_a_folder_made_with_another_gather_sampler_is_not_resumed(tmp_path):
+    import json
+
+    import pytest
+
+    from pyclrender.animation.precompute import Settings, precompute_animation
+    from pyclrender.animation.storage import DTIFileError
+    from pyclrender.device import get_runtime
+
+    rt = get_runtime("pocl")
+    scene = load_scene("cornell-animated", sphere_subdivisions=1)
+    out = tmp_path / "a.dti"
+    settings = Settings([0], 8, 5, 32)
+    precompute_animation(rt, scene, out, settings, source="cornell-animated")
+    meta = json.loads((out / "meta.json").read_text())
+    del meta["params"]["gather_sampler"]          # as written before the lattice sampler
+    (out / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(DTIFileError, match="gather_sampler"):
+        precompute_animation(rt, scene, out, settings, source="cornell-animated")

@@ -33,7 +33,8 @@ from ..compression.pca import fit_subspaces
 from ..device import Runtime
 from .entries import FrameBuffers, row_colour
 from .reconstruct import fit_rows, heldout_error, leverage, sampling_probability, systematic
-from .samples import Gathers, _spread_bits, gather_frame, gather_samples, view_samples
+from .samples import (GATHER_SAMPLER, Gathers, _spread_bits, gather_frame, gather_samples,
+                      view_samples)
 from .storage import DTIStore, check_space
 
 BLOCK_ROWS = 256          # rows reconstructed together (bounds the (B, K, N) temporaries)
@@ -171,7 +172,7 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         else:
             anim.check_frame(t)
     params = {**asdict(settings), "scene": scene.name, "source": source,
-              "scene_digest": scene_digest(scene)}
+              "scene_digest": scene_digest(scene), "gather_sampler": GATHER_SAMPLER}
     say = progress or (lambda stage, frac: None)
     store = DTIStore.create_or_resume(out, params)
     stats = Stats(**store.meta.get("stats", {})) if store.meta.get("stats") else Stats()

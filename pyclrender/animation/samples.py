@@ -26,6 +26,8 @@ VIEW_DTYPE = np.dtype([("position", np.float32, 3), ("normal", np.float32, 3),
 
 
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+# Recorded in a NAME.dti's parameters: a folder made with another sampler is not resumed.
+GATHER_SAMPLER = "fibonacci-lattice"
 
 
 @dataclass(frozen=True)

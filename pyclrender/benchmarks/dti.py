@@ -22,6 +22,7 @@ from ..animation.dense import dense_indirect
 from ..animation.lights import parse_light
 from ..animation.precompute import Settings, precompute_animation
 from ..animation.reference import path_traced_one_bounce
+from ..animation.samples import GATHER_SAMPLER
 from ..animation.session import DTISession
 from ..device import Runtime
 from .csvout import write_csv
@@ -88,7 +89,7 @@ def bench_dti(rt: Runtime, scene_name: str, out: Path, quick: bool = True,
     cache = out / "cache"
     cache.mkdir(parents=True, exist_ok=True)
     tag = f"{scene.name}_{cfg['width']}x{cfg['height']}_{cfg['gathers']}_{frames[0]}-" \
-          f"{frames[-1]}-{len(frames)}"
+          f"{frames[-1]}-{len(frames)}_{GATHER_SAMPLER}"
     rows, sessions = [], {}
     for explore in cfg["explore"]:
         path = cache / f"{tag}_e{explore:g}.dti"
