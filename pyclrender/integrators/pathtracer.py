@@ -134,8 +134,7 @@ class PathTracer:
             img = (self._sum[k] / max(self.spp, 1)).astype(np.float32)
             layers[k] = img.reshape(h, w) if k == "depth" else img.reshape(h, w, 3)
         return RenderResult(layers, self.spp, self.seconds, self.rays, self.seed, self.rt.name,
-                            {"integrator": "path", "max_depth": self.max_depth,
-                             "pixel_centres": self.pixel_centres})
+                            {"integrator": "path", "max_depth": self.max_depth})
 
 
 def render(rt: Runtime, scene, spp: Optional[int] = None, seconds: Optional[float] = None,
