@@ -188,3 +188,66 @@ def test_bench_scale_rows_and_bad_options(capsys):
     assert rows[2]["overhead_fraction"] == pytest.approx(0.1)
     assert main(["bench", "scale", "--workers", "2"]) == 2
     assert "including 1" in capsys.readouterr().err
+
+
+def test_animation_tensor_on_two_workers_writes_the_single_process_arrays(cluster, pocl,
+                                                                          tmp_path, monkeypatch):
+    """precompute-animation's explored rows in blocks of frames x rows on 2 workers: every array
+    of the NAME.dti equals the plain run's (.npy byte for byte; .npz member by member, since a
+    zip member carries its write time)."""
+    from pyclrender.animation.precompute import Settings, precompute_animation
+    from pyclrender.distributed import dti
+    from pyclrender.distributed.dti import DaskTensorExecutor, frame_blocks
+    from pyclrender.scene import load_scene
+
+    monkeypatch.setattr(dti, "MIN_BLOCK_ROWS", 5)       # many uneven blocks on a tiny frame
+
+    scene = load_scene("cornell-animated")
+    settings = dict(frames=[0, 13], width=20, height=12, gathers=64, explore=0.3, seed=4)
+    rt = get_runtime(pocl)
+    try:
+        a = precompute_animation(rt, scene, tmp_path / "a.dti", Settings(**settings))
+        seen = []
+        ex = DaskTensorExecutor(cluster, lambda done, total, rate: seen.append((done, total)))
+        b = precompute_animation(rt, scene, tmp_path / "b.dti", Settings(**settings),
+                                 executor=ex)
+    finally:
+        rt.close()
+    plan = {t: a.load(f"plan_{t:05d}.npy") for t in settings["frames"]}
+    n_blocks = len(frame_blocks(plan, settings["frames"], cluster.n_workers))
+    assert n_blocks >= 3 * len(settings["frames"])      # several blocks of rows a frame
+    assert seen[-1] == (n_blocks, n_blocks)
+    assert a.meta["summary"]["rays"] == b.meta["summary"]["rays"]
+    names = sorted(p.name for p in a.path.iterdir() if p.suffix in (".npy", ".npz"))
+    assert names == sorted(p.name for p in b.path.iterdir() if p.suffix in (".npy", ".npz"))
+    assert any(n.startswith("explored_") for n in names)
+    for name in names:
+        if name.endswith(".npy"):
+            assert (a.path / name).read_bytes() == (b.path / name).read_bytes(), name
+        else:
+            za, zb = a.load_npz(name), b.load_npz(name)
+            assert sorted(za) == sorted(zb), name
+            for k in za:
+                assert za[k].dtype == zb[k].dtype and np.array_equal(za[k], zb[k]), (name, k)
+
+
+def test_cli_precompute_animation_with_workers(cluster, tmp_path, capsys):
+    """--workers on precompute-animation gives the plain run's explored rows; a bad count is
+    exit 2 with no folder written."""
+    from pyclrender.cli import main
+
+    args = ["precompute-animation", "cornell-animated", "--frames", "0:0", "--width", "16",
+            "--height", "9", "--gathers", "32", "--explore", "0.2", "--device", "pocl",
+            "--quiet"]
+    assert main(args + ["-o", str(tmp_path / "p.dti")]) == 0
+    assert main(args + ["-o", str(tmp_path / "w.dti"), "--workers", "1"]) == 0
+    assert "dask: 1 worker on" in capsys.readouterr().err
+    for name in ("explored_00000.npz", "traced_00000.npz"):
+        za = np.load(tmp_path / "p.dti" / name)
+        zb = np.load(tmp_path / "w.dti" / name)
+        for k in za:
+            assert np.array_equal(za[k], zb[k]), (name, k)
+    assert (tmp_path / "p.dti" / "coef_00000.npy").read_bytes() == \
+        (tmp_path / "w.dti" / "coef_00000.npy").read_bytes()
+    assert main(args + ["-o", str(tmp_path / "x.dti"), "--workers", "0"]) == 2
+    assert not (tmp_path / "x.dti").exists()

@@ -31,6 +31,7 @@ WITHIN = {
     ("benchmarks", "relight"),              # bench relight times the relighting session
     ("benchmarks", "animation"),            # bench dti measures animation relighting
     ("benchmarks", "distributed"),          # bench scale times the Dask workers
+    ("distributed", "animation"),           # the DTI tensor's explored rows on Dask workers
     ("cache", "integrators"),               # caches fill records by the integrators' kernels
     ("prt", "compression"),                 # compress runs LPCA
     ("scenes", "scene"),                    # built-in scenes are made with the scene builder

@@ -156,9 +156,14 @@ def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clust
 
 def precompute_animation(rt: Runtime, scene, out, settings: Settings,
                          progress: Optional[Callable[[str, float], None]] = None,
-                         source: str = "") -> DTIStore:
+                         source: str = "", executor=None) -> DTIStore:
     """Run (or resume) the precompute of ``scene`` (animated, at ``settings`` resolution) into
-    ``out`` (a NAME.dti folder). ``progress(stage, fraction)`` is called as work completes."""
+    ``out`` (a NAME.dti folder). ``progress(stage, fraction)`` is called as work completes.
+
+    ``executor``: computes the explored full rows elsewhere (e.g.
+    :class:`pyclrender.distributed.dti.DaskTensorExecutor`): ``executor.explore(scene, gathers,
+    views, plan, frames)`` yields ``(t, V, rays)`` for each of ``frames`` in any order, with the
+    same values as :func:`_explore_rows` on that frame's :class:`FrameBuffers`."""
     from scipy.spatial import cKDTree
 
     settings.check()
@@ -252,12 +257,14 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
                                       {**gather_frame(frames[t], scene, gathers)})
         return buffers[t]
 
-    for i, t in enumerate(uframes):
-        name = f"explored_{t:05d}.npz"
-        if not store.has(name):
-            G, V = fb(t).rows(plan[t])
-            store.save_npz(name, rows=plan[t], V=np.packbits(V.astype(bool), axis=1),
-                           rays=np.int64(np.count_nonzero(G > 0)))
+    todo = [t for t in uframes if not store.has(f"explored_{t:05d}.npz")]
+    if executor is not None and todo:        # blocks of frames x rows elsewhere, any order
+        explored = executor.explore(scene, gathers, views, plan, todo)
+    else:
+        explored = ((t, *_explore_rows(fb(t), plan[t])) for t in todo)
+    for i, (t, V, rays) in enumerate(explored, start=UF - len(todo)):
+        store.save_npz(f"explored_{t:05d}.npz", rows=plan[t],
+                       V=np.packbits(V.astype(bool), axis=1), rays=np.int64(rays))
         say("explore", (i + 1) / UF)
     explored_V, explored_feat, explored_rays = [], [], 0
     for t in uframes:
@@ -367,6 +374,13 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     store.meta["summary"]["storage_mb"] = store.size_bytes() / 2 ** 20
     store.flush()
     return store
+
+
+def _explore_rows(fbuf: FrameBuffers, rows: np.ndarray) -> tuple:
+    """Full rows of a frame: (V uint8 (len(rows), N), rays = live entries traced). Every entry
+    is its own work-item, so rows may be computed in any blocks with the same values."""
+    G, V = fbuf.rows(rows)
+    return V, int(np.count_nonzero(G > 0))
 
 
 @dataclass

@@ -12,6 +12,8 @@ import json
 import math
 from pathlib import Path
 
+from .scale import TaskLine, add_scale_options, cluster_from_args
+
 
 def register(sub, add_device_option) -> None:
     p = sub.add_parser("precompute-animation",
@@ -36,6 +38,7 @@ def register(sub, add_device_option) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_device_option(p)
+    add_scale_options(p)
     p.set_defaults(run=run_precompute)
 
 
@@ -96,23 +99,32 @@ def run_precompute(args) -> int:
     if args.target_error is not None:
         settings.target_error = args.target_error
     bars = {}
+    tasks = TaskLine()
 
     def progress(stage, frac):
         if args.quiet or args.json:
             return
         if stage not in bars:
             bars[stage] = Progress(f"{stage:>20}", 100, "%")
-        bars[stage].update(round(100 * frac, 1))
+        bars[stage].update(round(100 * frac, 1), tasks.text if stage == "explore" else "")
 
-    rt = get_runtime(args.device)
-    try:
-        store = precompute_animation(rt, scene, out, settings, progress, source=source)
-    except DTIFileError as exc:
-        raise UsageError(str(exc)) from None
-    except ValueError as exc:
-        raise UsageError(f"precompute-animation: {exc}") from None
-    finally:
-        rt.close()
+    # with --workers/--scheduler the explored full rows (the heavy stage) run on the workers in
+    # blocks of frames x rows; the driver keeps the samples, subspaces and reconstruction
+    with cluster_from_args(args) as cluster:
+        executor = None
+        if cluster is not None:
+            from ..distributed.dti import DaskTensorExecutor
+            executor = DaskTensorExecutor(cluster, tasks)
+        rt = get_runtime(args.device)
+        try:
+            store = precompute_animation(rt, scene, out, settings, progress, source=source,
+                                         executor=executor)
+        except DTIFileError as exc:
+            raise UsageError(str(exc)) from None
+        except ValueError as exc:
+            raise UsageError(f"precompute-animation: {exc}") from None
+        finally:
+            rt.close()
     summary = {**store.meta["summary"], "derived": store.meta["derived"],
                "seconds_by_stage": store.meta["stats"]["seconds"], "output": str(out)}
     if args.json:
