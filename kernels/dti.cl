@@ -97,15 +97,15 @@ __kernel void dti_pairs(const uint n, __global const int *rows, __global const i
                                          : (uchar)0;
 }
 
-/* Spot falloff as Mitsuba's (and kernels/lights.h): 1 inside the beam, smoothstep to the cutoff. */
+/* Spot falloff as Mitsuba 3's (and spot_falloff in kernels/lights.h, which the path-tracer
+ * reference uses): 1 inside the beam, linear in angle to the cutoff. */
 inline float dti_spot(__global const dti_light_t *l, float3 to_point)
 {
     const float c = dot(f3(l->direction), to_point);
     if (c <= l->cos_cutoff) return 0.0f;
     if (c >= l->cos_beam) return 1.0f;
     const float cutoff = acos(l->cos_cutoff), beam = acos(l->cos_beam);
-    const float t = clamp((cutoff - acos(c)) / (cutoff - beam), 0.0f, 1.0f);
-    return t * t * (3.0f - 2.0f * t);
+    return clamp((cutoff - acos(c)) / (cutoff - beam), 0.0f, 1.0f);
 }
 
 /* Direct light reflected at point p: sum over lights of f(wi, wo) L cos / pdf with shadow rays.

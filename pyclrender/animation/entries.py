@@ -311,7 +311,7 @@ def direct_numpy(lights, t: float, materials_table, pts: np.ndarray, ns, ng, wo,
                 cut, beam = np.arccos(L["cos_cutoff"]), np.arccos(L["cos_beam"])
                 tt = np.clip((cut - np.arccos(np.clip(c, -1, 1))) / (cut - beam), 0, 1)
                 fall = np.where(c <= L["cos_cutoff"], 0.0,
-                                np.where(c >= L["cos_beam"], 1.0, tt * tt * (3 - 2 * tt)))
+                                np.where(c >= L["cos_beam"], 1.0, tt))
                 e *= fall[:, None]
             ok &= e.max(axis=1) > 0
             if not ok.any():

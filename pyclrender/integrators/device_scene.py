@@ -126,7 +126,11 @@ class DeviceScene:
                 power[i] = np.pi * mean * min(4 * np.pi * max(radius, 1e-6) ** 2,
                                               float(areas.sum()))
         total = power.sum()
-        uniform = np.full(len(power), 1.0 / max(len(power), 1))
+        # Emitters without power (a light switched off, as the animation reference does with
+        # the scene's own) are never chosen: a sample spent on one returns zero.
+        lit = power > 0
+        uniform = (lit / lit.sum() if lit.any()
+                   else np.full(len(power), 1.0 / max(len(power), 1)))
         # A tenth by power, the rest uniform (Mitsuba: all uniform): power alone starves a light
         # whose estimated power is small but which lights what the camera sees. Noise on
         # Veach's MIS scene against Mitsuba's (whole image / plates): half and half 1.33 / -,
