@@ -205,17 +205,21 @@ __kernel void dti_shade(const uint n, const uint n_coef, __global const int *lab
                         __global const float *proj, __global const float *direct,
                         __global float *indirect, __global float *beauty)
 {
+    /* Scalar rgb rather than float3: Oclgrind flagged the unused fourth lane of vload3 results
+     * as an uninitialised value written by vstore3 (in one CI run, not reproducible locally). */
     const uint i = get_global_id(0);
     if (i >= n) return;
     const int c = labels[i];
-    float3 s = (float3)(0.0f);
-    if (c >= 0) {
-        __global const float *p = proj + (size_t)c * (n_coef + 1) * 3;
-        s = vload3(0, p);
-        for (uint k = 0; k < n_coef; ++k)
-            s += coef[(size_t)i * n_coef + k] * vload3(1 + k, p);
-        s *= vload3(i, colour);
+    for (int ch = 0; ch < 3; ++ch) {
+        float s = 0.0f;
+        if (c >= 0) {
+            __global const float *p = proj + (size_t)c * (n_coef + 1) * 3;
+            s = p[ch];
+            for (uint k = 0; k < n_coef; ++k)
+                s += coef[(size_t)i * n_coef + k] * p[3 * (1 + k) + ch];
+            s *= colour[3 * (size_t)i + ch];
+        }
+        indirect[3 * (size_t)i + ch] = s;
+        beauty[3 * (size_t)i + ch] = s + direct[3 * (size_t)i + ch];
     }
-    vstore3(s, i, indirect);
-    vstore3(s + vload3(i, direct), i, beauty);
 }
