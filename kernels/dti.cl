@@ -205,8 +205,7 @@ __kernel void dti_shade(const uint n, const uint n_coef, __global const int *lab
                         __global const float *proj, __global const float *direct,
                         __global float *indirect, __global float *beauty)
 {
-    /* Scalar rgb rather than float3: Oclgrind flagged the unused fourth lane of vload3 results
-     * as an uninitialised value written by vstore3 (in one CI run, not reproducible locally). */
+    /* Scalar rgb (was float3 with vload3/vstore3; the same results). */
     const uint i = get_global_id(0);
     if (i >= n) return;
     const int c = labels[i];
