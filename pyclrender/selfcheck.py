@@ -19,7 +19,7 @@ _MODULES = ("pyclrender.core.rng", "pyclrender.core.sampling", "pyclrender.core.
             "pyclrender.core.sh", "pyclrender.accel.device_bvh",
             "pyclrender.integrators.checks", "pyclrender.compression.bounds",
             "pyclrender.compression.classify_device", "pyclrender.cache.sdrc_cells",
-            "pyclrender.prt.transfer")
+            "pyclrender.cache.ball_pairs", "pyclrender.cache.shrc", "pyclrender.prt.transfer")
 
 _CHECKS: dict = {}
 

@@ -119,3 +119,25 @@ def _search(rt, p32: np.ndarray, d_pts, centres: np.ndarray, radii: np.ndarray,
     q = np.empty(total, np.int32)
     cl.enqueue_copy(rt.queue, q, d_out)
     return np.repeat(np.arange(n, dtype=np.int64), count), order[q].astype(np.int64)
+
+
+from ..selfcheck import check  # noqa: E402  (the selfcheck registry)
+
+
+@check("sdrc: placement's grid neighbour search vs brute force")
+def _selfcheck(rt) -> tuple:
+    """Pairs within radii spread over five octaves (some centres on points, some radii 0) against
+    every distance computed on the host; error: the number of pairs found by one side only whose
+    distance is not within fp32 rounding of the radius, plus the largest distance error."""
+    rng = np.random.default_rng(3)
+    n, m = (40, 25) if rt.oclgrind else (3000, 900)
+    points = rng.uniform(-1, 1, (n, 3))
+    centres = np.concatenate([rng.uniform(-1, 1, (m - 5, 3)), points[:5]])
+    radii = 0.3 * np.exp(rng.uniform(np.log(1 / 40), 0, m))
+    radii[:3] = 0.0
+    i, k, dist = ball_pairs_device(rt, points, centres, radii)
+    d = np.linalg.norm(points[:, None, :] - centres[None, :, :], axis=2)
+    near = np.abs(d - radii[None, :]) <= 1e-5 * (1 + radii[None, :])
+    want = set(zip(*map(np.ndarray.tolist, np.nonzero(d <= radii[None, :]))))
+    wrong = sum(1 for a, b in want ^ set(zip(i.tolist(), k.tolist())) if not near[a, b])
+    return wrong + float(np.max(np.abs(dist - d[i, k]), initial=0.0)), 1e-5

@@ -278,3 +278,26 @@ class SHRC:
         band = np.arange((lmax + 1) ** 2)[None, :] < ((orders + 1) ** 2)[:, None]
         value = np.einsum("plc,plc->pc", f * band[..., None], Lam)
         return np.maximum(value, 0.0), rays[0], pl.point_index, pl.radius
+
+
+from ..selfcheck import check  # noqa: E402  (the selfcheck registry)
+
+
+@check("shrc: per-pixel lobe SH tables vs the numpy quadrature")
+def _selfcheck(rt) -> tuple:
+    """The f_lm tables of gloss-ladder's glossy pixels by kernel and by the numpy quadrature;
+    error: the largest difference relative to each pixel's largest coefficient."""
+    from ..integrators.device_scene import DeviceScene
+    from ..integrators.glossy import compute_gbuffer
+    from ..scene import load_scene
+    from .sdrc_lobe import glossy_pixels
+
+    w, lmax, n_quad = (12, 2, 16) if rt.oclgrind else (48, 8, 144)
+    scene = load_scene("gloss-ladder").with_resolution(w, w // 2)
+    ds = DeviceScene(rt, scene)
+    g = compute_gbuffer(ds)
+    px = np.flatnonzero(glossy_pixels(scene.material_records(), g))
+    want = lobe_sh_tables(scene.material_records(), g, px, lmax, n_quad)
+    got = lobe_sh_tables_device(ds, g, px, lmax, n_quad)
+    scale = np.abs(want).max(axis=(1, 2), keepdims=True) + 1e-6
+    return float(np.max(np.abs(got - want) / scale, initial=0.0)), 1e-4
