@@ -19,7 +19,8 @@ def project(camera, points):
 
 
 def test_list():
-    assert list_builtin_scenes() == ["chess", "cornell-animated", "cornell-glossy", "gloss-ladder"]
+    assert list_builtin_scenes() == ["chess", "cornell-animated", "cornell-glossy", "gloss-ladder",
+                                    "turntable"]
 
 
 @pytest.mark.parametrize("name", list_builtin_scenes())

@@ -15,7 +15,7 @@ from .mitsuba import load_mitsuba_scene
 from .model import Scene
 
 _BUILTIN = {"cornell-glossy": "cornell_glossy", "chess": "chess", "gloss-ladder": "gloss_ladder",
-            "cornell-animated": "cornell_animated"}
+            "cornell-animated": "cornell_animated", "turntable": "turntable"}
 _CAMERA_OVERRIDES = ("width", "height")
 
 
