@@ -279,3 +279,20 @@ def lights_from_args(specs: Optional[list], files: Optional[list]) -> list:
     for f in files or []:
         out.extend(load_lights(f))
     return out
+
+
+def light_to_table(light: Light) -> dict:
+    """The table form of ``light`` (the keys of ``--lights FILE.toml``, vectors as lists):
+    ``light_from_table(light_to_table(x), ...)`` gives ``x`` back (up to float rounding)."""
+    t = {"type": light.kind, "pos": list(light.position), "color": list(light.color)}
+    if light.kind in ("spot", "area"):
+        t["dir"] = list(light.direction)
+    if light.kind == "spot":
+        t["cone"], t["falloff"] = light.cone, light.falloff
+    if light.kind == "area":
+        t["size"], t["samples"] = list(light.size), light.samples
+    names = {"position": "pos", "direction": "dir", "color": "color"}
+    if light.keys:
+        t["keyframes"] = [{"frame": f, **{names[k]: list(v) for k, v in vals.items()}}
+                          for f, vals in light.keys]
+    return t

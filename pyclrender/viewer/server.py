@@ -89,21 +89,132 @@ def _asset(name: str) -> bytes:
     return resources.files("pyclrender.viewer").joinpath("static", name).read_bytes()
 
 
-class Viewer:
-    """The server's state: the session, the named environments (SH lighting, projected once)."""
+class FrameServer:
+    """What every viewer page shares: the closed asset routes, the WebSocket (Origin checked), a
+    single worker thread that makes the frames, and a tab's changes merged while its frame is made.
+    Subclasses say what a tab's state is (:meth:`new_state`, :meth:`apply`, :meth:`snapshot`),
+    what a connection is told first (:meth:`hello`) and how a frame is made (:meth:`render`:
+    JPEG bytes and a JSON message)."""
+
+    max_message = MAX_MESSAGE
+
+    def __init__(self, assets: dict):
+        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="relight")
+        self.assets = assets
+        self.connections = 0
+        self.frames = 0
+
+    def hello(self) -> dict:
+        raise NotImplementedError
+
+    def new_state(self):
+        raise NotImplementedError
+
+    def apply(self, state, data) -> None:
+        """Apply a client message to ``state`` or raise BadMessage (changing nothing)."""
+        raise NotImplementedError
+
+    def snapshot(self, state):
+        raise NotImplementedError
+
+    def render(self, state) -> tuple:
+        raise NotImplementedError
+
+    def routes(self, app: web.Application) -> None:
+        """Extra routes of a subclass."""
+
+    # -- HTTP --------------------------------------------------------------------------------
+    async def asset(self, request: web.Request) -> web.Response:
+        body, ctype = self.assets[request.path]
+        return web.Response(body=body, content_type=ctype, headers={
+            "Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
+            "Content-Security-Policy": "default-src 'self'; "
+                                       "style-src 'self' 'unsafe-inline'"})
+
+    @staticmethod
+    def check_origin(request: web.Request) -> None:
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc != request.host:
+            raise web.HTTPForbidden(text=f"request from another origin ({origin}) refused")
+
+    async def websocket(self, request: web.Request) -> web.StreamResponse:
+        self.check_origin(request)
+        ws = web.WebSocketResponse(max_msg_size=self.max_message, heartbeat=30.0)
+        await ws.prepare(request)
+        self.connections += 1
+        state = self.new_state()
+        dirty = asyncio.Event()
+        dirty.set()
+        await ws.send_json(self.hello())
+        drawer = asyncio.create_task(self._draw(ws, state, dirty))
+        try:
+            async for msg in ws:
+                if msg.type == WSMsgType.TEXT:
+                    try:
+                        try:
+                            data = json.loads(msg.data)
+                        except ValueError as exc:
+                            raise BadMessage(f"not JSON ({exc})") from None
+                        self.apply(state, data)
+                        dirty.set()
+                    except BadMessage as exc:
+                        await ws.send_json({"type": "error", "message": str(exc)})
+                elif msg.type == WSMsgType.BINARY:
+                    await ws.send_json({"type": "error", "message": "binary messages are not "
+                                        "understood; send JSON text"})
+                elif msg.type == WSMsgType.ERROR:
+                    break
+        finally:
+            drawer.cancel()
+            self.connections -= 1
+        return ws
+
+    async def _draw(self, ws: web.WebSocketResponse, state, dirty: asyncio.Event) -> None:
+        loop = asyncio.get_running_loop()
+        while not ws.closed:
+            await dirty.wait()
+            dirty.clear()
+            snapshot = self.snapshot(state)
+            try:
+                jpeg, meta = await loop.run_in_executor(self.executor, self.render, snapshot)
+            except Exception as exc:          # a failed frame is reported, the server goes on
+                log.exception("frame failed")
+                meta, jpeg = {"type": "error", "message": f"frame failed: {exc}"}, None
+            if ws.closed:
+                return
+            try:
+                await ws.send_json(meta)
+                if jpeg is not None:
+                    await ws.send_bytes(jpeg)
+            except (ConnectionError, RuntimeError):
+                return
+
+    def app(self) -> web.Application:
+        app = web.Application(client_max_size=self.max_message)
+        for path in self.assets:
+            app.router.add_get(path, self.asset)
+        app.router.add_get("/ws", self.websocket)
+        self.routes(app)
+        app.on_shutdown.append(self._shutdown)
+        return app
+
+    async def _shutdown(self, app) -> None:
+        self.executor.shutdown(wait=False)
+
+
+class Viewer(FrameServer):
+    """The PRT viewer's state: the session, the named environments (SH lighting, projected
+    once)."""
 
     def __init__(self, session: RelightSession, envs: Sequence[tuple]):
         if not envs:
             raise ValueError("the viewer needs at least one environment")
+        super().__init__({"/": (_asset("index.html"), "text/html"),
+                          "/viewer.js": (_asset("viewer.js"), "text/javascript")})
         self.session = session
         self.env_names = [name for name, _ in envs]
         self.env_light = [np.asarray(light, np.float64) for _, light in envs]
         self.base_camera = session.camera
-        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="relight")
-        self.assets = {"/": (_asset("index.html"), "text/html"),
-                       "/viewer.js": (_asset("viewer.js"), "text/javascript")}
-        self.connections = 0
-        self.frames = 0
 
     def hello(self) -> dict:
         d = self.session.describe()
@@ -113,6 +224,15 @@ class Viewer:
         return {"type": "hello", "device": d["device"], "envs": self.env_names,
                 "transfer": f"{what}, {d['vertices']:,} vertices", "width": d["width"],
                 "height": d["height"]}
+
+    def new_state(self) -> ViewState:
+        return ViewState()
+
+    def apply(self, state: ViewState, data) -> None:
+        state.apply(data, len(self.env_names))
+
+    def snapshot(self, state: ViewState) -> ViewState:
+        return ViewState(**asdict(state))
 
     def render(self, state: ViewState) -> tuple:
         """(JPEG bytes, frame message) for ``state``; runs in the worker thread."""
@@ -134,80 +254,6 @@ class Viewer:
                 "server_ms": 1e3 * (time.perf_counter() - t0), "timings": frame.timings,
                 "device": self.session.rt.name, "state": asdict(state)}
         return buf.getvalue(), meta
-
-    # -- HTTP --------------------------------------------------------------------------------
-    async def asset(self, request: web.Request) -> web.Response:
-        body, ctype = self.assets[request.path]
-        return web.Response(body=body, content_type=ctype, headers={
-            "Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
-            "Content-Security-Policy": "default-src 'self'; "
-                                       "style-src 'self' 'unsafe-inline'"})
-
-    async def websocket(self, request: web.Request) -> web.StreamResponse:
-        origin = request.headers.get("Origin")
-        if origin is not None and urlsplit(origin).netloc != request.host:
-            raise web.HTTPForbidden(text=f"WebSocket from another origin ({origin}) refused")
-        ws = web.WebSocketResponse(max_msg_size=MAX_MESSAGE, heartbeat=30.0)
-        await ws.prepare(request)
-        self.connections += 1
-        state = ViewState()
-        dirty = asyncio.Event()
-        dirty.set()
-        await ws.send_json(self.hello())
-        drawer = asyncio.create_task(self._draw(ws, state, dirty))
-        try:
-            async for msg in ws:
-                if msg.type == WSMsgType.TEXT:
-                    try:
-                        try:
-                            data = json.loads(msg.data)
-                        except ValueError as exc:
-                            raise BadMessage(f"not JSON ({exc})") from None
-                        state.apply(data, len(self.env_names))
-                        dirty.set()
-                    except BadMessage as exc:
-                        await ws.send_json({"type": "error", "message": str(exc)})
-                elif msg.type == WSMsgType.BINARY:
-                    await ws.send_json({"type": "error", "message": "binary messages are not "
-                                        "understood; send JSON text"})
-                elif msg.type == WSMsgType.ERROR:
-                    break
-        finally:
-            drawer.cancel()
-            self.connections -= 1
-        return ws
-
-    async def _draw(self, ws: web.WebSocketResponse, state: ViewState,
-                    dirty: asyncio.Event) -> None:
-        loop = asyncio.get_running_loop()
-        while not ws.closed:
-            await dirty.wait()
-            dirty.clear()
-            snapshot = ViewState(**asdict(state))
-            try:
-                jpeg, meta = await loop.run_in_executor(self.executor, self.render, snapshot)
-            except Exception as exc:          # a failed frame is reported, the server goes on
-                log.exception("frame failed")
-                meta, jpeg = {"type": "error", "message": f"frame failed: {exc}"}, None
-            if ws.closed:
-                return
-            try:
-                await ws.send_json(meta)
-                if jpeg is not None:
-                    await ws.send_bytes(jpeg)
-            except (ConnectionError, RuntimeError):
-                return
-
-    def app(self) -> web.Application:
-        app = web.Application(client_max_size=MAX_MESSAGE)
-        for path in self.assets:
-            app.router.add_get(path, self.asset)
-        app.router.add_get("/ws", self.websocket)
-        app.on_shutdown.append(self._shutdown)
-        return app
-
-    async def _shutdown(self, app) -> None:
-        self.executor.shutdown(wait=False)
 
 
 def serve(viewer: Viewer, host: str = "127.0.0.1", port: int = 8080,
