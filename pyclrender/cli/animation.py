@@ -19,7 +19,8 @@ def register(sub, add_device_option) -> None:
     p = sub.add_parser("precompute-animation",
                        help="precompute the direct-to-indirect transfer of an animated scene "
                             "into NAME.dti (resumable)")
-    p.add_argument("scene", help="an animated built-in scene (cornell-animated) or .toml file")
+    p.add_argument("scene", help="an animated built-in scene (cornell-animated, turntable) or "
+                                 ".toml file")
     p.add_argument("--frames", metavar="A:B", help="frames A to B inclusive (A:B:STEP for every "
                                                    "STEP-th; default: all)")
     p.add_argument("--gathers", type=int, default=1024, help="gather samples (default 1024)")

@@ -1,5 +1,8 @@
 """The viewer's web server (aiohttp): one page, its script, and a WebSocket that streams frames.
 
+:class:`FrameServer` is what the viewers share (the PRT viewer here, :class:`Viewer`; the
+animation viewer in :mod:`pyclrender.viewer.dti`); what follows holds for both.
+
 Serving is closed by construction: the page and its script are read from the package at start-up
 and served from memory under two fixed routes; no route maps a URL to the file system, so no
 other file is readable through the server, whatever the path. A WebSocket whose Origin is
