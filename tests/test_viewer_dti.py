@@ -229,3 +229,23 @@ def test_view_dispatches_on_the_path_with_clear_errors(dti, tmp_path, capsys):
     for args, want in cases:
         assert main(["view", *args, "--port", "0", "--device", "pocl"]) == 2, args
         assert want in capsys.readouterr().err, args
+
+
+def test_light_tables_round_trip(tmp_path):
+    """What the viewer sends the page (light_to_table) parses back to the same light."""
+    from pyclrender.animation.lights import light_from_table, load_lights
+    f = tmp_path / "l.toml"
+    f.write_text('[[light]]\ntype = "area"\npos = [0, 0.9, 0]\ndir = [0, -1, 0.2]\n'
+                 'size = [0.4, 0.2]\ncolor = [3, 2, 1]\nsamples = 3\n'
+                 'keyframes = [{frame = 0}, {frame = 12, pos = [0.5, 0.9, 0], color = [1, 1, 1]}]\n')
+    lights = [parse_light(SPOT), parse_light(POINT), *load_lights(f)]
+    for light in lights:
+        table = json.loads(json.dumps(light_to_table(light)))     # as it travels
+        back = light_from_table(table, "x")
+        assert back.kind == light.kind and len(back.keys) == len(light.keys)
+        for name in ("position", "direction", "color", "size", "cone", "falloff", "samples"):
+            assert getattr(back, name) == pytest.approx(getattr(light, name)), name
+        for t in (0, 6, 20):        # the keyframes too
+            assert back.at(t).position == pytest.approx(light.at(t).position)
+            assert back.at(t).color == pytest.approx(light.at(t).color)
+    assert lights[2].at(6).position != lights[2].at(0).position
