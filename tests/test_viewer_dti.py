@@ -188,7 +188,7 @@ def test_bad_messages_are_answered_and_change_nothing(sessions):
         await ws.close()
         http = []
         for data in ({"frame": 6}, {"frame": 7, "lights": []}, {"frame": 6, "lights": [],
-                                                                  "format": "exr"}):
+                                                                  "format": "exr"}, [6]):
             status, text = await post(client, data)
             http.append((status, json.loads(text)["message"]))
         other = await post(client, {"frame": 6, "lights": []}, Origin="http://evil.example")
@@ -210,6 +210,7 @@ def test_bad_messages_are_answered_and_change_nothing(sessions):
     assert http[0] == (400, "lights is required")
     assert http[1][0] == 400 and "precomputed frame" in http[1][1]
     assert http[2][0] == 400 and "format must be npy or png" in http[2][1]
+    assert http[3][0] == 400 and "expected a JSON object" in http[3][1]
     assert other == 403 and ws_status == 403
     assert all(s in (403, 404) for s in paths), paths
     assert "pyclrender animation viewer" in page and "animation.js" in page

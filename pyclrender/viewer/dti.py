@@ -23,7 +23,9 @@ with that one image: stateless, for scripts and tests. Bad input is a 400 naming
 """
 from __future__ import annotations
 
+import asyncio
 import io
+import json
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -207,17 +209,16 @@ class AnimationViewer(FrameServer):
         app.router.add_post("/render", self.render_http)
 
     async def render_http(self, request: web.Request) -> web.Response:
-        import asyncio
-        import json
         self.check_origin(request)
         try:
             try:
                 data = json.loads(await request.text())
             except ValueError as exc:
                 raise BadMessage(f"not JSON ({exc})") from None
-            if isinstance(data, dict):
-                data = {"type": "set", **data}
-            fmt = data.get("format", "npy") if isinstance(data, dict) else None
+            if not isinstance(data, dict) or "type" in data:
+                raise BadMessage('expected a JSON object {"frame": T, "lights": [...], ...}')
+            data = {"type": "set", **data}
+            fmt = data.get("format", "npy")
             if fmt not in ("npy", "png"):
                 raise BadMessage(f"format must be npy or png, got {fmt!r}")
             state = AnimationState(self.session.frames[0])
