@@ -2,7 +2,9 @@
 as tests/test_viewer_browser.py (Debian's chromium driven by Playwright; skipped with the reason
 where either is absent, failing instead when CI is set): scrubbing shows the frame asked for,
 play advances the frames by itself and pause stops it, dragging a light's marker moves the light
-and changes the image, and the cone, colour and add/remove controls each change it."""
+and changes the image, and the direction, cone, colour and add/remove controls each change
+it."""
+import math
 import re
 import subprocess
 import sys
@@ -135,6 +137,15 @@ def test_dragging_a_light_and_editing_it_change_the_image(chromium, served):
     assert page.evaluate("window.viewer.lastFrame.state.lights[0].cone") == 12
     snapshot(page, "c")
     assert pixel_change(page, "b", "c") > 1.0
+    set_control(page, "dir-az", -90)            # turn the spot towards the red wall (-x)
+    set_control(page, "dir-el", -30)            # and 60 degrees off the vertical
+    settled(page)
+    d = page.evaluate("window.viewer.lastFrame.state.lights[0].dir")
+    c30 = math.cos(math.radians(30))
+    assert d == pytest.approx([-c30, -0.5, 0.0], abs=1e-3)
+    snapshot(page, "c2")
+    assert pixel_change(page, "c", "c2") > 1.0
+    snapshot(page, "c")
     set_control(page, "color", "#ff2000")
     settled(page)
     snapshot(page, "d")
