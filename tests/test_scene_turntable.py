@@ -51,6 +51,13 @@ def test_auto_picks_the_shared_horse_or_the_packaged_knot():
         load_scene("turntable", mesh="teapot")
 
 
+def test_without_shared_data_the_knot_stands_in(monkeypatch):
+    monkeypatch.setattr(turntable, "shared_mesh", lambda name: None)
+    assert mesh_shape(load_scene("turntable")).source.endswith("trefoil.ply")
+    with pytest.raises(SceneError, match="horse asked for, but ../shared/data/meshes/horse.ply"):
+        load_scene("turntable", mesh="horse")
+
+
 def test_vertex_clustering_keeps_winding_and_shape():
     import trimesh
     m = trimesh.creation.icosphere(4)                         # 5,120 triangles, radius 1
