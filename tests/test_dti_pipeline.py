@@ -197,3 +197,22 @@ def test_a_changed_scene_is_refused(pocl, tmp_path):
     other = load_scene("cornell-animated", sphere_subdivisions=2)
     with pytest.raises(DTIFileError, match="changed since the precompute"):
         DTISession(pocl, st.path, scene=other)
+
+
+def test_a_dragged_near_light_traces_only_the_newly_hot_columns(pocl, tmp_path):
+    """The near-light fall-back keeps exact columns one by one per frame: a light dragged away
+    and back traces nothing new on its return, and each frame equals a fresh session's."""
+    st, s = run(pocl, tmp_path, frames=(0,), explore=0.08)
+    traced = []
+    fb = s._frame(0)["fb"]
+    pairs = fb.pairs
+    fb.pairs = lambda rr, cc: (traced.append(len(np.unique(cc))), pairs(rr, cc))[1]
+    here, there = ([parse_light(f"point:pos={x},0,-0.97:color=1,1,1")] for x in (0.0, 0.6))
+    first = s.frame(0, here)["indirect"]
+    s.frame(0, there)
+    back = s.frame(0, here)["indirect"]
+    m = int(np.clip(N // 64, 2, s.hot_gathers))
+    assert s.hot_frames == 3 and traced == [m, m], traced   # the return traced nothing
+    np.testing.assert_array_equal(back, first)
+    fresh = DTISession(pocl, st.path, scene=load_scene("cornell-animated"))
+    np.testing.assert_allclose(back, fresh.frame(0, here)["indirect"], rtol=1e-6, atol=1e-8)

@@ -9,8 +9,9 @@ kept (``cache_frames`` of them).
 Near-light fall-back: when a light sits close to a surface, a few gathers carry most of the
 light and the run-time compression's error at those columns dominates the frame. When the
 hottest gathers (N / 64 of them, from 2 to ``hot_gathers``) hold more than ``hot_share`` of the
-gathers' power, their columns are computed exactly for this frame (one batch of shadow rays,
-cached per frame and gather set) and the compressed transfer is corrected at those columns.
+gathers' power, their columns are computed exactly for this frame (one batch of shadow rays)
+and the compressed transfer is corrected at those columns. Columns are cached one by one per
+frame, so a light dragged across a wall traces only the gathers that newly became hot.
 ``dense=True`` relights from the stored reconstructed rows (``keep_rows``) instead, each row its
 own "cluster": the reference without run-time compression.
 """
@@ -83,8 +84,10 @@ class DTISession:
         for name in ("dti_project", "dti_shade", "dti_direct", "dti_pairs"):
             rt.kernel("dti.cl", name)          # built at open, not inside the first frame's time
         self.hot_gathers, self.hot_share = int(hot_gathers), float(hot_share)
-        self._hot = {}
+        self._hot = OrderedDict()
         self.hot_frames = 0
+        self._hot_frames_kept = 4                  # frames whose exact columns are kept
+        self._hot_columns_kept = 8 * self.hot_gathers   # columns kept a frame
 
     def check_frame(self, t: int) -> int:
         if t not in self.frames:
@@ -138,20 +141,43 @@ class DTISession:
         if not total > 0 or power[J].sum() <= self.hot_share * total:
             return None
         self.hot_frames += 1
-        key = (t, J.tobytes())
-        if key not in self._hot:
-            rows = np.flatnonzero(fbuf.vmat >= 0)
-            rr, cc = np.repeat(rows, m), np.tile(J, len(rows))
+        hot = self._hot_frame(t, fbuf)
+        cols = hot["cols"]
+        new = [int(j) for j in J if int(j) not in cols]
+        if new:   # a dragged light changes the set a few gathers at a time: trace only those
+            rows, k = hot["rows"], len(new)
+            rr, cc = np.repeat(rows, k), np.tile(np.asarray(new), len(rows))
             G, V = fbuf.pairs(rr, cc)
-            exact = (G * V).reshape(len(rows), m).astype(np.float64)
-            labels = self.store.load(f"labels_{self.aliases.get(t, t):05d}.npy")[rows]
-            coef = self.store.load(f"coef_{self.aliases.get(t, t):05d}.npy")[rows]
-            tb = self.tbasis[labels][:, :, J].astype(np.float64)        # (R, K + 1, m)
-            approx = tb[:, 0] + np.einsum("rk,rkm->rm", coef, tb[:, 1:])
-            colour = self.store.load(f"colour_{self.aliases.get(t, t):05d}.npy")[rows]
-            self._hot = {key: (rows, exact - approx, colour)}            # one entry: a frame's
-        rows, diff, colour = self._hot[key]
-        return rows, (colour * (diff @ rad[J].astype(np.float64))).astype(np.float32)
+            exact = (G * V).reshape(len(rows), k).astype(np.float64)
+            tb = self.tbasis[hot["labels"]][:, :, new].astype(np.float64)    # (R, K + 1, k)
+            approx = tb[:, 0] + np.einsum("rk,rkm->rm", hot["coef"], tb[:, 1:])
+            for i, j in enumerate(new):
+                cols[j] = exact[:, i] - approx[:, i]
+            while len(cols) > self._hot_columns_kept:
+                cols.popitem(last=False)
+        for j in J:
+            cols.move_to_end(int(j))
+        diff = np.stack([cols[int(j)] for j in J], axis=1)                  # (R, m)
+        return hot["rows"], (hot["colour"] * (diff @ rad[J].astype(np.float64))).astype(
+            np.float32)
+
+    def _hot_frame(self, t: int, fbuf) -> dict:
+        """The near-light fall-back's state of frame ``t``: its rows, their labels, coefficients
+        and colours, and the exact-minus-compressed columns computed so far (least recently used
+        dropped first; a few frames kept)."""
+        t = self.aliases.get(t, t)
+        hot = self._hot.get(t)
+        if hot is None:
+            rows = np.flatnonzero(fbuf.vmat >= 0)
+            hot = {"rows": rows, "cols": OrderedDict(),
+                   "labels": self.store.load(f"labels_{t:05d}.npy")[rows],
+                   "coef": self.store.load(f"coef_{t:05d}.npy")[rows].astype(np.float64),
+                   "colour": self.store.load(f"colour_{t:05d}.npy")[rows].astype(np.float64)}
+            self._hot[t] = hot
+            while len(self._hot) > self._hot_frames_kept:
+                self._hot.popitem(last=False)
+        self._hot.move_to_end(t)
+        return hot
 
     def frame(self, t: int, lights) -> dict:
         """Layers ``direct``, ``indirect``, ``beauty`` (H, W, 3) float32 of frame ``t``."""
