@@ -149,7 +149,8 @@ class DTISession:
             rr, cc = np.repeat(rows, k), np.tile(np.asarray(new), len(rows))
             G, V = fbuf.pairs(rr, cc)
             exact = (G * V).reshape(len(rows), k).astype(np.float64)
-            tb = self.tbasis[hot["labels"]][:, :, new].astype(np.float64)    # (R, K + 1, k)
+            # the new columns of every cluster's basis first, then per row: (R, K + 1, k)
+            tb = self.tbasis[:, :, new].astype(np.float64)[hot["labels"]]
             approx = tb[:, 0] + np.einsum("rk,rkm->rm", hot["coef"], tb[:, 1:])
             for i, j in enumerate(new):
                 cols[j] = exact[:, i] - approx[:, i]
