@@ -15,10 +15,14 @@
  *                 cell of the heaviest up-facing record (compacted with an atomic counter; the host
  *                 sorts by item id, so the order of the atomics does not matter);
  *   sdrc_cells_add scatter the wave's new samples into the table (one work item a slot);
+ *                 It also keeps, per item, w_j, its weight and the slots it found, for:
  *   sdrc_shade    one work item per wave pixel: L~(w_j) = sum_k w_k mean_k(cell of w_j) / sum w_k
  *                 over the records whose cell holds a sample; a direction no record answers is
  *                 traced from the pixel itself (so no pixel is left black);
- *                 L_o = 1/N sum_j f cos L~(w_j) / pdf_j.
+ *                 L_o = 1/N sum_j f cos L~(w_j) / pdf_j. It reuses the request's lobe samples
+ *                 (no second draw and BSDF evaluation) and slots (the fill only adds keys, so a
+ *                 found slot stays valid unless the table was rebuilt: the host says which);
+ *                 only pairs the request did not find are searched again.
  * Streams: lobe samples (seed, pixel, PURPOSE_SDRC_DIR, j), fallbacks (seed, pixel,
  * PURPOSE_SDRC_FALLBACK, j): results depend on the seed only, not on batch or work-group size. */
 #include "pathtrace.h"
@@ -26,6 +30,7 @@
 #define PURPOSE_SDRC_DIR 5u
 #define PURPOSE_SDRC_FALLBACK 6u
 #define SDRC_MAX_PROBES 4096
+#define SDRC_SLOT_UNKNOWN (-2)  /* item_slot: the request kernel did not look this pair up */
 
 inline uint sdrc_hash(uint hi, uint lo)
 {
@@ -63,6 +68,15 @@ inline int sdrc_find(__global const uint *key_hi, __global const uint *key_lo, u
     return -1;
 }
 
+/* Scalar stores: Oclgrind's uninitialised-value checker does not see vstore3's writes to a
+ * buffer that a later kernel reads (it flags the reads). */
+inline void sdrc_put3(float3 v, int i, __global float *a)
+{
+    a[3 * (size_t)i] = v.x;
+    a[3 * (size_t)i + 1] = v.y;
+    a[3 * (size_t)i + 2] = v.z;
+}
+
 /* Lobe sample j of the pixel: world direction, weight f cos / pdf; false when it is dropped
  * (below the shading or geometric surface, zero pdf). Same draws as glossy_mc's, other purpose. */
 inline int sdrc_lobe_sample(const Material *m, frame_t f, float3 wo, float3 gn, uint pixel,
@@ -91,13 +105,18 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
                            __global const float *cell_sum, __global const int *cell_count,
                            const int k_full, const uint seed_lo, const uint seed_hi,
                            __global int *n_out, __global int *out_item, __global int *out_rec,
-                           __global uint *out_cell, __global float *out_dir)
+                           __global uint *out_cell, __global float *out_dir,
+                           const int max_pairs, __global float *item_dir,
+                           __global float *item_wt, __global int *item_slot)
 {
     const int item = get_global_id(0);
     if (item >= n_wave * n_dirs) return;
     SCENE_MAKE(S);
     const int w = item / n_dirs, j = item % n_dirs;
     const int px = wave_pixel[w];
+    __global int *slot_of = item_slot + (size_t)item * (size_t)max_pairs;
+    for (int q = 0; q < max_pairs; ++q) slot_of[q] = SDRC_SLOT_UNKNOWN;
+    sdrc_put3((float3)(0.0f), item, item_dir);  /* no sample (a zero direction): shade skips it */
     const int mi = material[px];
     if (mi < 0 || S.materials[mi].lobe == LOBE_NONE) return;
     const Material m = S.materials[mi];
@@ -107,6 +126,8 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
     float3 d, wt;
     if (!sdrc_lobe_sample(&m, f, wo, vload3(px, ng), (uint)px, (uint)j, seed_lo, seed_hi, &d, &wt))
         return;
+    sdrc_put3(d, item, item_dir);
+    sdrc_put3(wt, item, item_wt);
     int best = -1;
     uint best_cell = 0u;
     for (int p = pair_start[w]; p < pair_start[w + 1]; ++p) {  /* heaviest first */
@@ -114,6 +135,7 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
         if (dot(d, vload3(k, rec_ng)) <= 1e-4f) continue;
         const uint c = sdrc_cell(d, rec_res[k]);
         const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, c);
+        slot_of[p - pair_start[w]] = s;
         if (s >= 0 && cell_count[s] >= k_full) return;  /* a full cell answers: nothing to do */
         if (best < 0) { best = k; best_cell = c; }
     }
@@ -145,6 +167,9 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
                          __global const float *cell_sum, __global const int *cell_count,
                          const uint seed_lo, const uint seed_hi, const int max_depth,
                          const int n_split, const int n_light,
+                         const int max_pairs, __global const float *item_dir,
+                         __global const float *item_wt, __global const int *item_slot,
+                         const int slots_valid,
                          __global float *out, __global uint *rays, __global int *stats)
 {
     const int w = get_global_id(0);
@@ -156,23 +181,28 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
     int lookups = 0, answered = 0, fallbacks = 0;
     const int mi = material[px];
     if (mi >= 0 && S.materials[mi].lobe != LOBE_NONE) {
-        const Material m = S.materials[mi];
         const float3 p = vload3(px, pos), gn = vload3(px, ng);
         const frame_t f = frame_from_normal(vload3(px, ns));
         const float3 wo = frame_to_local(f, vload3(px, wo_world));
         const float scale = S.eps * (1.0f + fmax(fabs(p.x), fmax(fabs(p.y), fabs(p.z))));
         for (int j = 0; j < n_dirs && wo.z > 0.0f; ++j) {
-            float3 d, wt;
-            if (!sdrc_lobe_sample(&m, f, wo, gn, (uint)px, (uint)j, seed_lo, seed_hi, &d, &wt))
-                continue;
+            /* the request kernel's lobe sample of item (w, j), and the slots it found */
+            const size_t item = (size_t)w * (size_t)n_dirs + (size_t)j;
+            const float3 d = vload3(item, item_dir);
+            if (d.x == 0.0f && d.y == 0.0f && d.z == 0.0f) continue;
+            const float3 wt = vload3(item, item_wt);
+            __global const int *slot_of = item_slot + item * (size_t)max_pairs;
             float3 num = (float3)(0.0f);
             float den = 0.0f;
             for (int q = pair_start[w]; q < pair_start[w + 1]; ++q) {
                 const int k = pair_rec[q];
                 if (dot(d, vload3(k, rec_ng)) <= 1e-4f) continue;
                 ++lookups;
-                const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u,
-                                        sdrc_cell(d, rec_res[k]));
+                /* a slot found before the fill still holds its key (the table only gains
+                 * keys unless it was rebuilt); an absent or unvisited one is searched again */
+                int s = slots_valid ? slot_of[q - pair_start[w]] : SDRC_SLOT_UNKNOWN;
+                if (s < 0)
+                    s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, sdrc_cell(d, rec_res[k]));
                 if (s < 0 || cell_count[s] <= 0) continue;
                 ++answered;
                 const float wk = pair_w[q];

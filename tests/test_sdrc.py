@@ -348,6 +348,29 @@ def test_sdrc_is_deterministic_on_every_device(rt, monkeypatch):
         assert not np.array_equal(a.image, m.estimate(ds, g, 0.5, seed=2).image)
 
 
+def test_shading_with_the_request_kernels_slots_equals_searching_them_again(rt, monkeypatch):
+    """sdrc_shade takes the lobe samples and table slots that sdrc_request found before the
+    wave's fill; the image must be bit-identical to searching every (direction, record) pair
+    in the filled table, with a table that grows during the waves (slots rebuilt) or not."""
+    if rt.oclgrind:
+        pytest.skip("four estimates are too slow on Oclgrind; "
+                    "test_sdrc_is_deterministic_on_every_device runs these kernels there")
+    from pyclrender.cache import sdrc as sdrc_module
+    scene = load_scene("gloss-ladder").with_resolution(32, 16)
+    ds = DeviceScene(rt, scene)
+    g = compute_gbuffer(ds)
+    m = SDRC(**CACHE_ONLY)
+    for slots in (1 << 14, 16):
+        monkeypatch.setattr(sdrc_module, "INITIAL_TABLE_SLOTS", slots)
+        monkeypatch.setattr(sdrc_module, "REUSE_REQUEST_SLOTS", True)
+        a = m.estimate(ds, g, 0.5, seed=3)
+        monkeypatch.setattr(sdrc_module, "REUSE_REQUEST_SLOTS", False)
+        b = m.estimate(ds, g, 0.5, seed=3)
+        assert a.parameters["lookups"] > 0 and a.parameters["cells"] > 0
+        np.testing.assert_array_equal(a.image, b.image)
+        assert a.rays == b.rays and a.hit_rate == b.hit_rate
+
+
 def test_sharp_lobes_are_handed_over_to_mc(rt):
     """At 256 px the records of sharp lobes serve about one pixel each: those
     materials go to MC (with mc_rays_per_effort * effort rays), the broad ones stay cached."""

@@ -62,6 +62,9 @@ PILOT_PROBES = 8
 # over anyway before the pilot used the harmonic mean).
 PILOT_SCALE = 5.0
 _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant per shape
+# sdrc_shade reuses the slots sdrc_request found (False: it searches every pair again; the
+# image is the same, only slower: tests compare the two)
+REUSE_REQUEST_SLOTS = True
 
 
 def expand_pairs(pair_pixel: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple:
@@ -464,6 +467,13 @@ class _SDRCRun:
         mf = cl.mem_flags
         d_item, d_rec, d_cell = (cl.Buffer(rt.ctx, mf.READ_WRITE, 4 * cap) for _ in range(3))
         d_dir = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * cap)
+        # the request's lobe samples and slots, per (pixel, direction), for the shade kernel
+        max_pairs = max(1, int(self.o.max_records_per_pixel))
+        d_item_dir, d_item_wt = (cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * cap) for _ in range(2))
+        d_item_slot = cl.Buffer(rt.ctx, mf.READ_WRITE, 4 * max_pairs * cap)
+        # defined contents from the start (the request kernel writes every item it covers)
+        for b in (d_item_dir, d_item_wt, d_item_slot):
+            cl.enqueue_fill_buffer(rt.queue, b, np.int32(0), 0, b.size)
         d_stats = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * global_size(largest, (_LAUNCH_QUANTUM,)))
         request = rt.kernel("sdrc.cl", "sdrc_request")
         shade = rt.kernel("sdrc.cl", "sdrc_shade")
@@ -486,12 +496,13 @@ class _SDRCRun:
             request(rt.queue, (global_size(n_items, (_LAUNCH_QUANTUM,)),), None, *scene_args,
                     np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
                     np.int32(self.k_full), np.uint32(lo), np.uint32(hi), d_n, d_item, d_rec,
-                    d_cell, d_dir)
+                    d_cell, d_dir, np.int32(max_pairs), d_item_dir, d_item_wt, d_item_slot)
             n_req = np.empty(1, np.int32)
             cl.enqueue_copy(rt.queue, n_req, d_n)
             t1 = time.perf_counter()
             self.stage_s["request"] += t1 - t0
             traced_before = self.stage_s["trace"]
+            capacity_before = self.table.capacity
             self._fill(int(n_req[0]), d_item, d_rec, d_cell, d_dir)
             t2 = time.perf_counter()
             self.stage_s["fill"] += t2 - t1 - (self.stage_s["trace"] - traced_before)
@@ -499,15 +510,19 @@ class _SDRCRun:
             shade(rt.queue, (global_size(len(wl), (_LAUNCH_QUANTUM,)),), None, *scene_args,
                   np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
                   np.uint32(lo), np.uint32(hi), np.int32(self.o.max_depth),
-                  np.int32(self.o.splits), np.int32(self.o.light_samples), d_image, d_rays,
-                  d_stats)
+                  np.int32(self.o.splits), np.int32(self.o.light_samples),
+                  np.int32(max_pairs), d_item_dir, d_item_wt, d_item_slot,
+                  # a grown table was rebuilt: the request's slots no longer hold their keys
+                  np.int32(REUSE_REQUEST_SLOTS and self.table.capacity == capacity_before),
+                  d_image, d_rays, d_stats)
             stats = np.empty((len(wl), 3), np.int32)
             cl.enqueue_copy(rt.queue, stats, d_stats)
             self.queries += int(stats[:, 0].sum())
             self.hits += int(stats[:, 1].sum())
             self.traced_by["fallback"] += int(stats[:, 2].sum())
             self.stage_s["shade"] += time.perf_counter() - t2
-            self.peak_bytes = max(self.peak_bytes, self.table.nbytes() + 24 * cap)
+            self.peak_bytes = max(self.peak_bytes,
+                                  self.table.nbytes() + (48 + 4 * max_pairs) * cap)
         image = np.empty((g.n, 3), np.float32)
         rays = np.empty(g.n, np.uint32)
         cl.enqueue_copy(rt.queue, image, d_image)
