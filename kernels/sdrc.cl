@@ -68,13 +68,19 @@ inline int sdrc_find(__global const uint *key_hi, __global const uint *key_lo, u
     return -1;
 }
 
-/* Scalar stores: Oclgrind's uninitialised-value checker does not see vstore3's writes to a
- * buffer that a later kernel reads (it flags the reads). */
-inline void sdrc_put3(float3 v, int i, __global float *a)
+/* The request's lobe samples reach the shade kernel through a buffer: scalar stores and loads,
+ * since Oclgrind's uninitialised-value checker loses vstore3's writes to a buffer that a later
+ * kernel reads with vload3 (it flags the reads). */
+inline void sdrc_put3(float3 v, size_t i, __global float *a)
 {
-    a[3 * (size_t)i] = v.x;
-    a[3 * (size_t)i + 1] = v.y;
-    a[3 * (size_t)i + 2] = v.z;
+    a[3 * i] = v.x;
+    a[3 * i + 1] = v.y;
+    a[3 * i + 2] = v.z;
+}
+
+inline float3 sdrc_get3(size_t i, __global const float *a)
+{
+    return (float3)(a[3 * i], a[3 * i + 1], a[3 * i + 2]);
 }
 
 /* Lobe sample j of the pixel: world direction, weight f cos / pdf; false when it is dropped
@@ -114,9 +120,12 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
     SCENE_MAKE(S);
     const int w = item / n_dirs, j = item % n_dirs;
     const int px = wave_pixel[w];
+    /* every item's entries are written before any early return (no sample: a zero direction,
+     * which shade skips; no slot looked up: SDRC_SLOT_UNKNOWN), so shade reads nothing stale */
     __global int *slot_of = item_slot + (size_t)item * (size_t)max_pairs;
     for (int q = 0; q < max_pairs; ++q) slot_of[q] = SDRC_SLOT_UNKNOWN;
-    sdrc_put3((float3)(0.0f), item, item_dir);  /* no sample (a zero direction): shade skips it */
+    sdrc_put3((float3)(0.0f), (size_t)item, item_dir);
+    sdrc_put3((float3)(0.0f), (size_t)item, item_wt);
     const int mi = material[px];
     if (mi < 0 || S.materials[mi].lobe == LOBE_NONE) return;
     const Material m = S.materials[mi];
@@ -126,8 +135,8 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
     float3 d, wt;
     if (!sdrc_lobe_sample(&m, f, wo, vload3(px, ng), (uint)px, (uint)j, seed_lo, seed_hi, &d, &wt))
         return;
-    sdrc_put3(d, item, item_dir);
-    sdrc_put3(wt, item, item_wt);
+    sdrc_put3(d, (size_t)item, item_dir);
+    sdrc_put3(wt, (size_t)item, item_wt);
     int best = -1;
     uint best_cell = 0u;
     for (int p = pair_start[w]; p < pair_start[w + 1]; ++p) {  /* heaviest first */
@@ -135,7 +144,7 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
         if (dot(d, vload3(k, rec_ng)) <= 1e-4f) continue;
         const uint c = sdrc_cell(d, rec_res[k]);
         const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, c);
-        slot_of[p - pair_start[w]] = s;
+        if (p - pair_start[w] < max_pairs) slot_of[p - pair_start[w]] = s;
         if (s >= 0 && cell_count[s] >= k_full) return;  /* a full cell answers: nothing to do */
         if (best < 0) { best = k; best_cell = c; }
     }
@@ -188,9 +197,9 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
         for (int j = 0; j < n_dirs && wo.z > 0.0f; ++j) {
             /* the request kernel's lobe sample of item (w, j), and the slots it found */
             const size_t item = (size_t)w * (size_t)n_dirs + (size_t)j;
-            const float3 d = vload3(item, item_dir);
+            const float3 d = sdrc_get3(item, item_dir);
             if (d.x == 0.0f && d.y == 0.0f && d.z == 0.0f) continue;
-            const float3 wt = vload3(item, item_wt);
+            const float3 wt = sdrc_get3(item, item_wt);
             __global const int *slot_of = item_slot + item * (size_t)max_pairs;
             float3 num = (float3)(0.0f);
             float den = 0.0f;
@@ -200,7 +209,8 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
                 ++lookups;
                 /* a slot found before the fill still holds its key (the table only gains
                  * keys unless it was rebuilt); an absent or unvisited one is searched again */
-                int s = slots_valid ? slot_of[q - pair_start[w]] : SDRC_SLOT_UNKNOWN;
+                int s = slots_valid && q - pair_start[w] < max_pairs ? slot_of[q - pair_start[w]]
+                                                                     : SDRC_SLOT_UNKNOWN;
                 if (s < 0)
                     s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, sdrc_cell(d, rec_res[k]));
                 if (s < 0 || cell_count[s] <= 0) continue;
