@@ -145,3 +145,18 @@ def test_mc_rejects_absurd_effort(rt):
     ds = DeviceScene(rt, scene)
     with pytest.raises(ValueError, match="effort"):
         get_method("mc").estimate(ds, compute_gbuffer(ds), 1e12)
+
+
+def test_more_rays_from_sample0_extend_the_same_estimate(rt):
+    """glossy_mc(n1, sample0=n0) draws rays n0 .. n0 + n1 - 1 of the sequence glossy_mc(n0)
+    began, so the count-weighted mean of the two is glossy_mc(n0 + n1) (SDRC's time-shared
+    hand-over extends its first batch this way)."""
+    size, n0, n1 = (3, 2, 1) if rt.oclgrind else (8, 3, 5)
+    ds, g, mask, _ = _setup(rt, M.phong("phong-30", 0.6, 30, kd=0.2), size)
+    a = glossy_mc(ds, g, n0, seed=4)
+    b = glossy_mc(ds, g, n1, seed=4, sample0=n0)
+    whole = glossy_mc(ds, g, n0 + n1, seed=4)
+    np.testing.assert_allclose((n0 * a.image + n1 * b.image) / (n0 + n1), whole.image,
+                               rtol=1e-5, atol=1e-7)
+    assert a.rays + b.rays == whole.rays and whole.image[mask.reshape(g.height, g.width)].max() > 0
+    assert not np.allclose(b.image, glossy_mc(ds, g, n1, seed=4).image)  # other rays than 0..

@@ -3,15 +3,18 @@ host reference, caps, the lobe samples against the MC kernel, the distance probe
 a furnace through the estimator, convergence along the effort ladder, the chess board's
 reflections of the pieces (the parallax bias of issue 4), a tiny memory cap, the hand-over to MC,
 corners, no black pixels, determinism and bad input."""
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from pyclrender.cache.sdrc import SDRC, expand_pairs, rank_within
+from pyclrender.cache.sdrc import (HANDOVER_MAX_FACTOR, SDRC, expand_pairs, handover_rays,
+                                   rank_within)
 from pyclrender.cache.sdrc_cells import (CellTable, cell_resolution, lookup_device,
                                          octahedral_cell)
-from pyclrender.cache.sdrc_lobe import glossy_pixels, probe_directions, sample_lobes
+from pyclrender.cache.sdrc_lobe import (derived_seed, glossy_pixels, probe_directions,
+                                        sample_lobes)
 from pyclrender.core.brdf import material_albedo_numpy
 from pyclrender.integrators.device_scene import DeviceScene
 from pyclrender.integrators.glossy import compute_gbuffer, glossy_mc, radiance_batch
@@ -371,25 +374,51 @@ def test_shading_with_the_request_kernels_slots_equals_searching_them_again(rt, 
         assert a.rays == b.rays and a.hit_rate == b.hit_rate
 
 
-def test_sharp_lobes_are_handed_over_to_mc(rt):
-    """At 256 px the records of sharp lobes serve about one pixel each: those
-    materials go to MC (with mc_rays_per_effort * effort rays), the broad ones stay cached."""
+@pytest.mark.parametrize("time_share", [True, False], ids=["time-shared", "fixed"])
+def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
+    """At 256 px the records of sharp lobes serve about one pixel each: those materials go to
+    MC, the broad ones stay cached. The handed-over pixels get mc_rays_per_effort * effort rays
+    (fixed), or the rays that the cache's measured time buys them (time-shared: MC's first
+    batch extended by the same sample sequence), and their image is MC's with that many rays."""
     if rt.oclgrind:
         pytest.skip("too slow on Oclgrind")
     scene = load_scene("gloss-ladder").with_resolution(256, 128)
     ds = DeviceScene(rt, scene)
     g = compute_gbuffer(ds)
-    r = SDRC(handover_pixels_per_record=3).estimate(ds, g, 1, seed=1)
+    r = SDRC(handover_pixels_per_record=3, handover_time_share=time_share).estimate(
+        ds, g, 1, seed=1)
     mats = r.parameters["materials"]
     assert mats["phong-1000"]["handed_to_mc"] and not mats["phong-10"]["handed_to_mc"]
-    n_mc = r.parameters["mc_rays_per_point"]
-    assert n_mc == round(SDRC().mc_rays_per_effort * 1)
+    n_mc, h = r.parameters["mc_rays_per_point"], r.parameters["handover"]
+    floor = round(SDRC().mc_rays_per_effort * 1)
+    assert h["floor_rays"] == floor and h["rays"] == n_mc and h["cached_pixels"] > 0
+    if time_share:
+        assert n_mc == handover_rays(floor, h["cache_s"], h["mc_seconds_per_pixel_ray"],
+                                     h["cached_pixels"])
+    else:
+        assert n_mc == floor
     handed = np.isin(g.material, [scene.material_index(n) for n, p in mats.items()
-                                  if p["handed_to_mc"]])
-    assert r.parameters["traced"]["mc"] == n_mc * int((handed & glossy_pixels(
-        scene.material_records(), g)).sum())
+                                  if p["handed_to_mc"]]) & glossy_pixels(
+        scene.material_records(), g)
+    assert h["handed_pixels"] == int(handed.sum())
+    assert r.parameters["traced"]["mc"] == n_mc * int(handed.sum())
     img = r.image.reshape(-1, 3)
     assert np.all(np.isfinite(img)) and np.all(img[handed].max(1) >= 0)
+    masked = dataclasses.replace(g, material=np.where(handed, g.material, -1).astype(np.int32))
+    mc = glossy_mc(ds, masked, n_mc, seed=derived_seed(1, 7)).image.reshape(-1, 3)
+    np.testing.assert_allclose(img[handed], mc[handed], rtol=1e-5, atol=1e-7)
+
+
+def test_handover_rays_give_the_run_mcs_time_at_that_many_rays():
+    """n = cache_s / (c cached): then cache_s + c handed n = c (cached + handed) n, MC's time
+    with n rays on every glossy pixel; clamped to [floor, HANDOVER_MAX_FACTOR floor]."""
+    c, cached, handed = 2e-6, 1000, 3000
+    n = handover_rays(8, 0.2, c, cached)
+    assert n == 100
+    assert 0.2 + c * handed * n == pytest.approx(c * (cached + handed) * n)
+    assert handover_rays(8, 0.001, c, cached) == 8           # a cheap cache: the floor
+    assert handover_rays(8, 100.0, c, cached) == 8 * HANDOVER_MAX_FACTOR
+    assert handover_rays(8, 0.2, c, 0) == 8                  # nothing cached: the floor
 
 
 @pytest.mark.parametrize("effort", [0, -1, float("nan"), float("inf"), 1e9])
@@ -406,6 +435,7 @@ def test_bad_effort_is_a_clear_error(effort):
                                     {"cells_per_effort": -1}, {"oversampling": 0},
                                     {"handover_pixels_per_record": -1},
                                     {"mc_rays_per_effort": 0}, {"splits": 0},
+                                    {"handover_time_share": "yes"},
                                     {"light_samples": 1.5}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):

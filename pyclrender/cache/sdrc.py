@@ -25,7 +25,10 @@ whose loop runs on the device (``kernels/sdrc.cl``).
 
 4. Hand-over: a material whose records would serve fewer than ``handover_pixels_per_record``
    pixels each is shaded by MC instead (sharp lobes, small images): a pilot of depth-0 probes
-   decides before placement, the pixels per placed record after it.
+   decides before placement, the pixels per placed record after it. The handed-over pixels
+   get the rays MC would give them at the run's total time (the cache's time counts as MC's
+   on the cached pixels, at MC's measured cost a pixel and ray: :func:`handover_rays`), so
+   that at equal time they are not starved by the cache's share.
 
 N (directions a pixel integrates, cheap: O(1) lookups) is decoupled from M (the cache's
 directional resolution) and K (samples a cell averages); ``effort`` sets all three
@@ -62,6 +65,9 @@ PILOT_PROBES = 8
 # over anyway before the pilot used the harmonic mean).
 PILOT_SCALE = 5.0
 _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant per shape
+# The time-shared hand-over gives at most this many times its floor of rays (a cache that
+# keeps a handful of pixels would otherwise buy the rest thousands of rays with its fixed costs)
+HANDOVER_MAX_FACTOR = 16
 # sdrc_shade reuses the slots sdrc_request found (False: it searches every pair again; the
 # image is the same, only slower: tests compare the two)
 REUSE_REQUEST_SLOTS = True
@@ -129,11 +135,20 @@ class SDRC:
         With split stored samples (effort 2): 4 caches Phong 30 at relMSE 0.026 against 0.049
         handed over, for 2.4x the time MC would give it; 2.5 also caches Ward 0.1 (0.052
         against 0.068) and cost 2.2x the whole run. 8 stays.
-    mc_rays_per_effort : float, default 64
-        Rays per pixel of the MC that takes the handed-over materials (round(this * effort)).
-        64: a handed-over pixel then costs about what a cached one does (gloss-ladder, 512 px:
-        the cache took 350 us a cached pixel at effort 3, MC 1.75 us a ray a pixel), so each
-        material gets about the time MC would give it at equal total time.
+    mc_rays_per_effort : float, default 16
+        The least rays per pixel of the MC that takes the handed-over materials
+        (round(this * effort)); with ``handover_time_share`` the first batch of them, whose
+        time gives MC's seconds per pixel and ray. Without it, exactly these rays.
+    handover_time_share : bool, default True
+        Give the handed-over pixels the rays MC would give them at this run's total time: the
+        cache's pixels count as costing what MC spent per pixel and ray on the handed-over
+        ones, so the cache's time t_c buys n = t_c / (c n_cached) rays a handed-over pixel
+        (at least the floor above, at most HANDOVER_MAX_FACTOR times it). The whole run then
+        takes what MC takes with n rays on every glossy pixel: at equal time the handed-over
+        materials get MC's effort, and the cache the time MC would spend on its pixels. The
+        rays follow measured time, so with a hand-over the image is not reproducible bit for
+        bit (False: the fixed count above, which is). Before: 64 rays an effort, fixed, left
+        the handed-over materials of gloss-ladder at 512 px 1.0-1.6x MC's relMSE (16 s).
     splits : int, default 8
     light_samples : int, default 1
         The secondary estimator of the cache's traced samples (stored, fallback): the mean
@@ -165,7 +180,8 @@ class SDRC:
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
-                 mc_rays_per_effort: float = 64.0, splits: int = 8, light_samples: int = 1,
+                 mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
+                 splits: int = 8, light_samples: int = 1,
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
@@ -185,6 +201,7 @@ class SDRC:
         self.max_records_per_pixel = max_records_per_pixel
         self.handover_pixels_per_record = handover_pixels_per_record
         self.mc_rays_per_effort = mc_rays_per_effort
+        self.handover_time_share = handover_time_share
         self.splits = splits
         self.light_samples = light_samples
         self.device_placement = device_placement
@@ -202,6 +219,9 @@ class SDRC:
                      "mc_rays_per_effort",
                      "probe_widening", "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
+        if not isinstance(self.handover_time_share, (bool, np.bool_)):
+            raise ValueError("handover_time_share must be True or False, got "
+                             f"{self.handover_time_share!r}")
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             check_positive(name, getattr(self, name), integer=True)
         if not (isinstance(self.probe_rays, (int, np.integer)) and not isinstance(
@@ -251,6 +271,7 @@ class _SDRCRun:
     """One estimate: the state of the cache while it is built and used."""
 
     def __init__(self, opts: SDRC, dscene, gbuf, m: int, n_dirs: int, k_full: int, seed: int):
+        self.t_start = time.perf_counter()  # the cache's time, up to the hand-over
         self.o, self.ds, self.g, self.seed = opts, dscene, gbuf, seed
         self.m, self.n_dirs, self.k_full = m, n_dirs, k_full
         self.rt = dscene.rt
@@ -402,13 +423,30 @@ class _SDRCRun:
             masked = dataclasses.replace(g, material=np.where(handed, g.material, -1)
                                          .astype(np.int32))
             t0 = time.perf_counter()
-            mc = glossy_mc(self.ds, masked, self.n_mc, seed=derived_seed(self.seed, 7),
-                           max_depth=self.o.max_depth)
+            cache_s = t0 - self.t_start
+            seed, n0 = derived_seed(self.seed, 7), self.n_mc
+            mc = glossy_mc(self.ds, masked, n0, seed=seed, max_depth=self.o.max_depth)
+            first_s = time.perf_counter() - t0
+            n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
+            c = first_s / (n0 * n_handed)  # MC's seconds a pixel and ray, measured here
+            self.n_mc = handover_rays(n0, cache_s, c, n_cached) \
+                if self.o.handover_time_share else n0
+            mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays
+            if self.n_mc > n0:  # the same sample sequence, extended: rays n0 .. n_mc - 1
+                more = glossy_mc(self.ds, masked, self.n_mc - n0, seed=seed, sample0=n0,
+                                 max_depth=self.o.max_depth)
+                mc_image = (n0 * mc_image + (self.n_mc - n0) * more.image.reshape(-1, 3)) \
+                    / self.n_mc
+                mc_rays += more.rays
             self.stage_s["mc"] = time.perf_counter() - t0
-            image[handed] = mc.image.reshape(-1, 3)[handed]
-            self.rays += mc.rays
-            self.rays_by["mc"] = mc.rays
-            self.traced_by["mc"] = self.n_mc * int(handed.sum())
+            self.handover = {"cache_s": round(cache_s, 4), "floor_rays": n0,
+                             "first_batch_s": round(first_s, 4),
+                             "mc_seconds_per_pixel_ray": c, "handed_pixels": n_handed,
+                             "cached_pixels": n_cached, "rays": self.n_mc}
+            image[handed] = mc_image[handed]
+            self.rays += mc_rays
+            self.rays_by["mc"] = mc_rays
+            self.traced_by["mc"] = self.n_mc * n_handed
         return image
 
     def _create(self, idx: np.ndarray) -> np.ndarray:
@@ -592,6 +630,8 @@ class _SDRCRun:
         return {"samples_per_pixel": self.n_dirs, "directional_resolution": self.m,
                 "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
                 "mc_rays_per_point": getattr(self, "n_mc", 0),
+                "handover_time_share": bool(self.o.handover_time_share),
+                "handover": getattr(self, "handover", {}),
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
                 "device_placement": self.search_rt is not None,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
@@ -605,6 +645,18 @@ class _SDRCRun:
                 "seconds_by_stage": {k: round(v, 4) for k, v in self.stage_s.items()},
                 "records_per_pixel": round(self.pairs / max(1, len(self.pixels)), 3),
                 "materials": per}
+
+
+def handover_rays(floor: int, cache_s: float, mc_seconds_per_pixel_ray: float,
+                  cached_pixels: int) -> int:
+    """Rays a handed-over pixel gets so that the run takes what MC takes with that many rays on
+    every glossy pixel: the cache's ``cache_s`` seconds are MC's time on its ``cached_pixels``,
+    so n = cache_s / (c cached_pixels); within [floor, HANDOVER_MAX_FACTOR floor]. With nothing
+    cached, the floor (the cache's time was only the pilot that handed everything over)."""
+    if cached_pixels <= 0 or not mc_seconds_per_pixel_ray > 0:
+        return int(floor)
+    n = cache_s / (mc_seconds_per_pixel_ray * cached_pixels)
+    return int(min(max(round(n), floor), HANDOVER_MAX_FACTOR * floor))
 
 
 def _index_of(sorted_or_not: np.ndarray, values: np.ndarray) -> np.ndarray:
