@@ -435,7 +435,7 @@ def test_bad_effort_is_a_clear_error(effort):
                                     {"cells_per_effort": -1}, {"oversampling": 0},
                                     {"handover_pixels_per_record": -1},
                                     {"mc_rays_per_effort": 0}, {"splits": 0},
-                                    {"handover_time_share": "yes"},
+                                    {"handover_time_share": "yes"}, {"cache_time_share": 0},
                                     {"light_samples": 1.5}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):

@@ -149,6 +149,11 @@ class SDRC:
         rays follow measured time, so with a hand-over the image is not reproducible bit for
         bit (False: the fixed count above, which is). Before: 64 rays an effort, fixed, left
         the handed-over materials of gloss-ladder at 512 px 1.0-1.6x MC's relMSE (16 s).
+    cache_time_share : float, default 1
+        With ``handover_time_share``, the share of MC's time on the cached pixels that the
+        cache is given: n = t_c / (share c n_cached). Below 1 the handed-over pixels get more
+        than MC gives them at equal time and the cached ones less (the cached materials'
+        error is the smaller part of the total where the cache wins: a trade to measure).
     splits : int, default 8
     light_samples : int, default 1
         The secondary estimator of the cache's traced samples (stored, fallback): the mean
@@ -181,6 +186,7 @@ class SDRC:
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
+                 cache_time_share: float = 1.0,
                  splits: int = 8, light_samples: int = 1,
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
@@ -202,6 +208,7 @@ class SDRC:
         self.handover_pixels_per_record = handover_pixels_per_record
         self.mc_rays_per_effort = mc_rays_per_effort
         self.handover_time_share = handover_time_share
+        self.cache_time_share = cache_time_share
         self.splits = splits
         self.light_samples = light_samples
         self.device_placement = device_placement
@@ -216,7 +223,7 @@ class SDRC:
             raise ValueError("handover_pixels_per_record must be a finite number >= 0, got "
                              f"{self.handover_pixels_per_record!r}")
         for name in ("cells_per_effort", "samples_per_cell", "tolerance", "radius_scale",
-                     "mc_rays_per_effort",
+                     "mc_rays_per_effort", "cache_time_share",
                      "probe_widening", "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
         if not isinstance(self.handover_time_share, (bool, np.bool_)):
@@ -429,7 +436,7 @@ class _SDRCRun:
             first_s = time.perf_counter() - t0
             n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
             c = first_s / (n0 * n_handed)  # MC's seconds a pixel and ray, measured here
-            self.n_mc = handover_rays(n0, cache_s, c, n_cached) \
+            self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c, n_cached) \
                 if self.o.handover_time_share else n0
             mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays
             if self.n_mc > n0:  # the same sample sequence, extended: rays n0 .. n_mc - 1
@@ -631,6 +638,7 @@ class _SDRCRun:
                 "samples_per_cell": self.k_full, "tolerance": self.o.tolerance,
                 "mc_rays_per_point": getattr(self, "n_mc", 0),
                 "handover_time_share": bool(self.o.handover_time_share),
+                "cache_time_share": self.o.cache_time_share,
                 "handover": getattr(self, "handover", {}),
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
                 "device_placement": self.search_rt is not None,
