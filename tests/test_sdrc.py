@@ -385,12 +385,14 @@ def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
     scene = load_scene("gloss-ladder").with_resolution(256, 128)
     ds = DeviceScene(rt, scene)
     g = compute_gbuffer(ds)
-    r = SDRC(handover_pixels_per_record=3, handover_time_share=time_share).estimate(
-        ds, g, 1, seed=1)
+    # fixed: the registered bench baseline "sdrc-fixed" (64 rays an effort)
+    m = get_method("sdrc" if time_share else "sdrc-fixed", handover_pixels_per_record=3)
+    assert m.handover_time_share is time_share
+    r = m.estimate(ds, g, 1, seed=1)
     mats = r.parameters["materials"]
     assert mats["phong-1000"]["handed_to_mc"] and not mats["phong-10"]["handed_to_mc"]
     n_mc, h = r.parameters["mc_rays_per_point"], r.parameters["handover"]
-    floor = round(SDRC().mc_rays_per_effort * 1)
+    floor = 16 if time_share else 64
     assert h["floor_rays"] == floor and h["rays"] == n_mc and h["cached_pixels"] > 0
     if time_share:
         assert n_mc == handover_rays(floor, h["cache_s"], h["mc_seconds_per_pixel_ray"],

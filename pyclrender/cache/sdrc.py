@@ -274,6 +274,18 @@ class SDRC:
                             peak_mem_mb=run.peak_bytes / 2 ** 20, parameters=run.parameters())
 
 
+class SDRCFixedHandover(SDRC):
+    """SDRC whose hand-over traces a fixed ``mc_rays_per_effort * effort`` rays a pixel (64 by
+    default, the count before the time-shared hand-over; ``name = "sdrc-fixed"``): reproducible
+    bit for bit for a seed, and the baseline that ``bench glossy`` can run beside SDRC."""
+
+    name = "sdrc-fixed"
+
+    def __init__(self, mc_rays_per_effort: float = 64.0, **options):
+        options.setdefault("handover_time_share", False)
+        super().__init__(mc_rays_per_effort=mc_rays_per_effort, **options)
+
+
 class _SDRCRun:
     """One estimate: the state of the cache while it is built and used."""
 

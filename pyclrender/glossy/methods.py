@@ -15,6 +15,8 @@ from ..integrators.glossy_methods import GlossyMethod
 # name -> "module:attribute" of a class whose instances are GlossyMethods.
 REGISTRY = {"mc": "pyclrender.integrators.glossy_methods:MonteCarlo",
             "sdrc": "pyclrender.cache.sdrc:SDRC",
+            # SDRC with the fixed-count hand-over (bit-reproducible; the time share's baseline)
+            "sdrc-fixed": "pyclrender.cache.sdrc:SDRCFixedHandover",
             "shrc": "pyclrender.cache.shrc:SHRC"}
 
 
