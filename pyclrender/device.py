@@ -18,6 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
+import numpy as np
 import pyopencl as cl
 
 POCL_FIX = 'pip install "pyclrender[pocl]"'
@@ -242,6 +243,19 @@ class Runtime:
             knl = getattr(self.program(filename, key[2]), name)
             self._kernels[key] = knl
         return knl
+
+    def scratch(self, nbytes: int) -> "cl.Buffer":
+        """A read-write device buffer that kernels write before other kernels read it. On
+        Oclgrind it is initialised from the host: there (measured) a buffer that reuses a
+        released, smaller buffer's id has its kernel writes past the old size counted as
+        uninitialised when a later kernel reads them, so the report depends on which buffers
+        earlier code released; and enqueue_fill_buffer's memory counts as uninitialised even after
+        a kernel has written it. Elsewhere it is a plain allocation."""
+        mf = cl.mem_flags
+        if not self.oclgrind:
+            return cl.Buffer(self.ctx, mf.READ_WRITE, max(1, int(nbytes)))
+        return cl.Buffer(self.ctx, mf.READ_WRITE | mf.COPY_HOST_PTR,
+                         hostbuf=np.zeros(max(1, int(nbytes)), np.uint8))
 
     def oclgrind_report(self) -> str:
         """Oclgrind diagnostics logged since the previous call ('' when none, or not Oclgrind)."""

@@ -72,12 +72,12 @@ class DTISession:
             self.tbasis = tb
             self.n_clusters, self.n_basis = tb.shape[0], tb.shape[1]
             self.d_basis = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=tb)
-            self.d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * tb.shape[0] * tb.shape[1])
+            self.d_proj = rt.scratch(12 * tb.shape[0] * tb.shape[1])
         n = self.width * self.height
-        self.d_grad = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * self.n_gathers)
-        self.d_vdirect = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * n)
-        self.d_ind = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * n)
-        self.d_beauty = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * n)
+        self.d_grad = rt.scratch(12 * self.n_gathers)
+        self.d_vdirect = rt.scratch(12 * n)
+        self.d_ind = rt.scratch(12 * n)
+        self.d_beauty = rt.scratch(12 * n)
         self._cache = OrderedDict()
         self.cache_frames = int(cache_frames)
         self.last_ms = {}
@@ -111,7 +111,7 @@ class DTISession:
             rows = np.ascontiguousarray(self.store.load(f"rows_{t:05d}.npy"), np.float32)
             coef = np.zeros((len(labels), 1), np.float32)
             extra = {"d_rows": cl.Buffer(self.rt.ctx, ro, hostbuf=rows),
-                     "d_proj": cl.Buffer(self.rt.ctx, mf.READ_WRITE, 12 * len(rows)),
+                     "d_proj": self.rt.scratch(12 * len(rows)),
                      "n_coef": 0}
             labels = np.where(labels >= 0, np.arange(len(labels)), -1).astype(np.int32)
         else:

@@ -338,18 +338,6 @@ class _SDRCRun:
         return cl.Buffer(self.rt.ctx, (mf.READ_WRITE if write else mf.READ_ONLY)
                          | mf.COPY_HOST_PTR, hostbuf=a)
 
-    def _scratch(self, nbytes: int):
-        """A device buffer that kernels write before other kernels read it. On Oclgrind it is
-        initialised from the host: there (measured) a buffer that reuses a released, smaller
-        buffer's id has its kernel writes past the old size counted as uninitialised when a later
-        kernel reads them, and enqueue_fill_buffer's memory counts as uninitialised even after a
-        kernel has written it (the report that reverted the shade's reuse of these once)."""
-        mf = cl.mem_flags
-        if not self.rt.oclgrind:
-            return cl.Buffer(self.rt.ctx, mf.READ_WRITE, nbytes)
-        return cl.Buffer(self.rt.ctx, mf.READ_WRITE | mf.COPY_HOST_PTR,
-                         hostbuf=np.zeros(max(1, nbytes), np.uint8))
-
     def render(self) -> np.ndarray:
         g, P = self.g, self.pixels
         image = np.zeros((g.n, 3), np.float32)
@@ -540,8 +528,8 @@ class _SDRCRun:
         max_pairs = max(1, int(self.o.max_records_per_pixel))
         # sdrc_request writes every entry of the items it covers and shade reads only those, so
         # these need no initial contents (tests: the image equals searching again, on PoCL)
-        d_item_dir, d_item_wt = (self._scratch(12 * cap) for _ in range(2))
-        d_item_slot = self._scratch(4 * max_pairs * cap)
+        d_item_dir, d_item_wt = (self.rt.scratch(12 * cap) for _ in range(2))
+        d_item_slot = self.rt.scratch(4 * max_pairs * cap)
         d_stats = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * global_size(largest, (_LAUNCH_QUANTUM,)))
         request = rt.kernel("sdrc.cl", "sdrc_request")
         shade = rt.kernel("sdrc.cl", "sdrc_shade")
@@ -559,7 +547,7 @@ class _SDRCRun:
                    d_rec_ng, d_rec_res]
             t_hi, t_lo, mask, t_sum, t_count = self.table.device_args()
             t0 = time.perf_counter()
-            cl.enqueue_copy(rt.queue, d_n, np.zeros(1, np.int32))  # a copy: see _scratch
+            cl.enqueue_copy(rt.queue, d_n, np.zeros(1, np.int32))  # a copy: see Runtime.scratch
             n_items = len(wl) * N
             request(rt.queue, (global_size(n_items, (_LAUNCH_QUANTUM,)),), None, *scene_args,
                     np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
