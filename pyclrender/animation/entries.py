@@ -16,6 +16,7 @@ import pyopencl as cl
 from ..accel.bvh import triangle_soup
 from ..accel.device_bvh import DeviceBVH
 from ..core.brdf import brdf_eval_numpy
+from ..core.launch import global_size, local_size_for
 from ..core.frame import frame_numpy, to_local_numpy
 from ..device import Runtime
 from ..integrators.device_scene import RAY_EPS
@@ -23,6 +24,19 @@ from .lights import light_table
 
 # Entries a launch computes at most (bounded below by the device's allocation limit too).
 MAX_BATCH = 1 << 24
+# Every launch uses this work-group size, the global size rounded up to it (the kernels guard
+# their ends): left to PoCL, the work-group size follows the global size's factors, and PoCL
+# compiles the kernel again (~0.3 s) for each new one, and a prime-ish size gets groups of 1.
+LOCAL_SIZE = 64
+
+
+def launch(rt: Runtime, knl, n: int, *args) -> None:
+    """Enqueue ``knl`` over at least ``n`` work-items in groups of LOCAL_SIZE (nothing if n = 0)."""
+    if n <= 0:
+        return
+    limit = knl.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, rt.device)
+    ls = local_size_for(rt, knl, min(LOCAL_SIZE, int(limit)))
+    knl(rt.queue, (global_size(n, ls),), ls, *args)
 
 
 def pack_views(views: np.ndarray) -> tuple:
@@ -101,9 +115,9 @@ class FrameBuffers:
             d_rows = cl.Buffer(self.rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=part)
             d_g = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, 4 * m)
             d_v = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, max(m, 4))
-            knl(q, (m,), None, np.uint32(len(part)), np.uint32(N), d_rows, self.d_view,
-                self.d_vmat, self.d_gath, self.d_mat, self.bvh.nodes, self.bvh.verts,
-                np.float32(self.r2_min), np.float32(RAY_EPS), np.int32(trace), d_g, d_v)
+            launch(self.rt, knl, m, np.uint32(len(part)), np.uint32(N), d_rows, self.d_view,
+                   self.d_vmat, self.d_gath, self.d_mat, self.bvh.nodes, self.bvh.verts,
+                   np.float32(self.r2_min), np.float32(RAY_EPS), np.int32(trace), d_g, d_v)
             cl.enqueue_copy(q, G[s:s + len(part)], d_g)
             if trace:
                 cl.enqueue_copy(q, V[s:s + len(part)], d_v)
@@ -129,9 +143,9 @@ class FrameBuffers:
             d_c = cl.Buffer(self.rt.ctx, ro, hostbuf=cols[sl])
             d_g = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, 4 * m)
             d_v = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, max(m, 4))
-            knl(q, (m,), None, np.uint32(m), d_r, d_c, self.d_view, self.d_vmat, self.d_gath,
-                self.d_mat, self.bvh.nodes, self.bvh.verts, np.float32(self.r2_min),
-                np.float32(RAY_EPS), d_g, d_v)
+            launch(self.rt, knl, m, np.uint32(m), d_r, d_c, self.d_view, self.d_vmat,
+                   self.d_gath, self.d_mat, self.bvh.nodes, self.bvh.verts,
+                   np.float32(self.r2_min), np.float32(RAY_EPS), d_g, d_v)
             cl.enqueue_copy(q, G[sl], d_g)
             cl.enqueue_copy(q, V[sl], d_v)
         return G, V
@@ -161,9 +175,9 @@ class FrameBuffers:
         d_l = cl.Buffer(self.rt.ctx, ro, hostbuf=table)
         d_out = out if out is not None else cl.Buffer(self.rt.ctx, mf.READ_WRITE, 12 * n)
         knl = self.rt.kernel("dti.cl", "dti_direct")
-        knl(self.rt.queue, (n,), None, np.uint32(n), pts, np.int32(stride), mat, np.int32(diffuse),
-            self.d_mat, d_l, np.int32(len(lights)), self.bvh.nodes, self.bvh.verts,
-            np.float32(RAY_EPS), d_out)
+        launch(self.rt, knl, n, np.uint32(n), pts, np.int32(stride), mat, np.int32(diffuse),
+               self.d_mat, d_l, np.int32(len(lights)), self.bvh.nodes, self.bvh.verts,
+               np.float32(RAY_EPS), d_out)
         return d_out
 
 
@@ -258,16 +272,15 @@ def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
     buf = lambda a, dt: cl.Buffer(rt.ctx, ro, hostbuf=np.ascontiguousarray(a, dt))  # noqa: E731
     d_basis, d_rad = buf(s.basis, np.float32), buf(s.radiance, np.float32)
     d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * C * K1)
-    rt.kernel("dti.cl", "dti_project")(rt.queue, (C * K1,), None, np.uint32(C), np.uint32(K1),
-                                       np.uint32(N), d_basis, d_rad, d_proj)
+    launch(rt, rt.kernel("dti.cl", "dti_project"), C * K1, np.uint32(C), np.uint32(K1),
+           np.uint32(N), d_basis, d_rad, d_proj)
     ind, beauty = np.zeros((P, 3), np.float32), np.zeros((P, 3), np.float32)
     d_ind = cl.Buffer(rt.ctx, mf.WRITE_ONLY, ind.nbytes)
     d_b = cl.Buffer(rt.ctx, mf.WRITE_ONLY, beauty.nbytes)
     coef = s.coef if s.coef.size else np.zeros((P, 1), np.float32)
-    rt.kernel("dti.cl", "dti_shade")(rt.queue, (P,), None, np.uint32(P), np.uint32(K1 - 1),
-                                     buf(s.labels, np.int32), buf(coef, np.float32),
-                                     buf(s.colour, np.float32), d_proj, buf(s.direct, np.float32),
-                                     d_ind, d_b)
+    launch(rt, rt.kernel("dti.cl", "dti_shade"), P, np.uint32(P), np.uint32(K1 - 1),
+           buf(s.labels, np.int32), buf(coef, np.float32), buf(s.colour, np.float32), d_proj,
+           buf(s.direct, np.float32), d_ind, d_b)
     cl.enqueue_copy(rt.queue, ind, d_ind)
     cl.enqueue_copy(rt.queue, beauty, d_b)
     return ind, beauty

@@ -25,7 +25,7 @@ import pyopencl as cl
 
 from ..device import Runtime
 from ..scene import load_scene
-from .entries import FrameBuffers
+from .entries import FrameBuffers, launch
 from .samples import Gathers, gather_frame
 from .storage import DTIFileError, DTIStore
 
@@ -166,21 +166,21 @@ class DTISession:
         N = np.uint32(self.n_gathers)
         if self.dense:
             n_rows = fbuf.n_views
-            self.rt.kernel("dti.cl", "dti_project")(q, (n_rows,), None, np.uint32(n_rows),
-                                                    np.uint32(1), N, b["d_rows"], self.d_grad,
-                                                    b["d_proj"])
+            project = self.rt.kernel("dti.cl", "dti_project")
+            launch(self.rt, project, n_rows, np.uint32(n_rows), np.uint32(1), N, b["d_rows"],
+                   self.d_grad, b["d_proj"])
             proj = b["d_proj"]
         else:
             m = self.n_clusters * self.n_basis
-            self.rt.kernel("dti.cl", "dti_project")(q, (m,), None, np.uint32(self.n_clusters),
-                                                    np.uint32(self.n_basis), N, self.d_basis,
-                                                    self.d_grad, self.d_proj)
+            launch(self.rt, self.rt.kernel("dti.cl", "dti_project"), m,
+                   np.uint32(self.n_clusters), np.uint32(self.n_basis), N, self.d_basis,
+                   self.d_grad, self.d_proj)
             proj = self.d_proj
         fbuf.direct_device(lights, t, "view", self.d_vdirect)
         n = fbuf.n_views
-        self.rt.kernel("dti.cl", "dti_shade")(q, (n,), None, np.uint32(n), np.uint32(b["n_coef"]),
-                                              b["d_labels"], b["d_coef"], b["d_colour"], proj,
-                                              self.d_vdirect, self.d_ind, self.d_beauty)
+        launch(self.rt, self.rt.kernel("dti.cl", "dti_shade"), n, np.uint32(n),
+               np.uint32(b["n_coef"]), b["d_labels"], b["d_coef"], b["d_colour"], proj,
+               self.d_vdirect, self.d_ind, self.d_beauty)
         out = {}
         for name, buf in (("direct", self.d_vdirect), ("indirect", self.d_ind),
                           ("beauty", self.d_beauty)):
