@@ -97,6 +97,29 @@ __kernel void dti_pairs(const uint n, __global const int *rows, __global const i
                                          : (uchar)0;
 }
 
+/* The chosen entries of a block of rows (adaptive precompute): entry (b, m) is (rows[b],
+ * cols[b * S + m]), traced where use[] != 0 (v = 0 elsewhere). */
+__kernel void dti_chosen(const uint n_rows, const uint S, __global const int *rows,
+                         __global const int *cols, __global const uchar *use,
+                         __global const float *view, __global const int *vmat,
+                         __global const float *gath, __global const Material *materials,
+                         __global const bvh_node_t *nodes, __global const float *tri_verts,
+                         const float r2_min, const float eps, __global uchar *v_out)
+{
+    const size_t gid = get_global_id(0);
+    if (gid >= (size_t)n_rows * S) return;
+    uchar v = 0;
+    if (use[gid]) {
+        float3 o, d;
+        float tmax;
+        const float g = dti_geometry(view, vmat, gath, materials, rows[gid / S], cols[gid],
+                                     r2_min, eps, &o, &d, &tmax);
+        v = (g > 0.0f && tmax > 0.0f) ? (uchar)!bvh_any_hit(nodes, tri_verts, o, d, 0.0f, tmax)
+                                      : (uchar)0;
+    }
+    v_out[gid] = v;
+}
+
 /* Spot falloff as Mitsuba 3's (and spot_falloff in kernels/lights.h, which the path-tracer
  * reference uses): 1 inside the beam, linear in angle to the cutoff. */
 inline float dti_spot(__global const dti_light_t *l, float3 to_point)

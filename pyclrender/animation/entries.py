@@ -123,6 +123,39 @@ class FrameBuffers:
                 cl.enqueue_copy(q, V[s:s + len(part)], d_v)
         return G, V
 
+    def _slot(self, name: str, nbytes: int) -> cl.Buffer:
+        """A buffer kept between calls, grown when too small (see RowKernels._slot)."""
+        slots = self.__dict__.setdefault("_slots", {})
+        buf = slots.get(name)
+        if buf is None or buf.size < nbytes:
+            buf = slots[name] = cl.Buffer(self.rt.ctx, cl.mem_flags.READ_WRITE,
+                                          max(int(nbytes), 4))
+        return buf
+
+    def rows_g_device(self, rows: np.ndarray) -> tuple:
+        """G of full rows left on the device: (d_rows int32 (n,), d_g float32 (n, N)), valid
+        until the next call; the caller bounds n * N (one launch)."""
+        rows = np.ascontiguousarray(rows, np.int32)
+        n, N = len(rows), self.n_gathers
+        d_rows, d_g = self._slot("rows", rows.nbytes), self._slot("g", 4 * n * N)
+        if n:
+            cl.enqueue_copy(self.rt.queue, d_rows, rows)
+        launch(self.rt, self.rt.kernel("dti.cl", "dti_rows"), n * N, np.uint32(n), np.uint32(N),
+               d_rows, self.d_view, self.d_vmat, self.d_gath, self.d_mat, self.bvh.nodes,
+               self.bvh.verts, np.float32(self.r2_min), np.float32(RAY_EPS), np.int32(0), d_g,
+               self._slot("no_v", 4))                         # v_out: not written (trace 0)
+        return d_rows, d_g
+
+    def chosen_device(self, d_rows, n: int, S: int, d_cols, d_use):
+        """V (uint8 (n, S), on the device until the next call) of the entries
+        (rows[b], cols[b, m]) where use."""
+        d_v = self._slot("chosen", n * S)
+        launch(self.rt, self.rt.kernel("dti.cl", "dti_chosen"), n * S, np.uint32(n),
+               np.uint32(S), d_rows, d_cols, d_use, self.d_view, self.d_vmat, self.d_gath,
+               self.d_mat, self.bvh.nodes, self.bvh.verts, np.float32(self.r2_min),
+               np.float32(RAY_EPS), d_v)
+        return d_v
+
     def pairs(self, rows: np.ndarray, cols: np.ndarray) -> tuple:
         """Scattered entries: (G (n,) float32, V (n,) uint8)."""
         rows = np.ascontiguousarray(rows, np.int32)

@@ -1,0 +1,228 @@
+/* Row reconstruction of the adaptive DTI precompute (pyclrender/animation/rows_device.py), one
+ * work-item a row of a block, the block's rows kept on the device from G to the run-time
+ * coefficients. The numpy references are in pyclrender/animation/rows_device.py (built from
+ * pyclrender/animation/reconstruct.py, the method's description).
+ *
+ * Per reconstructed row b (cluster c = lab[b] of the V model, basis U_c: k x N):
+ *   dti_rec_choose   p_j = mix lev_cj / sum lev + (1 - mix) G_j / sum G over the columns with
+ *                    G_j > 0; s columns by systematic sampling of p with offset off1[b], h held-out
+ *                    columns by systematic sampling of the uniform distribution over live columns
+ *                    with offset off2[b]; W = G_j^2 / (s p_j) / sum G^2 for the fit
+ *   dti_rec_fit      x = clip(prior + a U_c, 0, 1) with a the k x k weighted ridge fit to the
+ *                    computed entries (Cholesky), prior_j = sum_q w_bq Vexp[idx_bq, j]; computed
+ *                    entries kept exactly; err = G-weighted rms error at the held-out entries,
+ *                    which are then kept exactly too
+ *   dti_rec_put      x[at[r], :] = V[r, :] (explored rows, rows that fell back to full tracing)
+ *   dti_rec_take     T[r, :] = G[at[r], :] x[at[r], :] (rows the host needs: the T-model sample)
+ *   dti_rec_project  per row: the better of two candidate clusters of the run-time bases
+ *                    (mean + K components of T = G x): label and coefficients
+ * Every work-item's result depends on its row alone: blocks and work-groups change nothing.
+ */
+
+#define DTI_REC_KMAX 16     /* V-model components (host checks) */
+#define DTI_REC_TKMAX 32    /* run-time components (host checks) */
+
+__kernel void dti_rec_choose(const uint n, const uint N, const uint s, const uint h,
+                             const float mix, __global const float *G,
+                             __global const float *lev, __global const int *lab,
+                             __global const float *off1, __global const float *off2,
+                             __global int *cols, __global uchar *use, __global float *W,
+                             __global int *live_out)
+{
+    const uint b = get_global_id(0);
+    if (b >= n) return;
+    __global const float *g = G + (size_t)b * N;
+    __global const float *lv = lev + (size_t)lab[b] * N;
+    float sum_l = 0.0f, sum_g = 0.0f, sum_g2 = 0.0f;
+    int live = 0;
+    for (uint j = 0; j < N; ++j) {
+        const float gj = g[j];
+        if (gj > 0.0f) {
+            sum_l += lv[j];
+            sum_g += gj;
+            sum_g2 += gj * gj;
+            ++live;
+        }
+    }
+    live_out[b] = live;
+    const float cl = sum_l > 0.0f ? mix / sum_l : 0.0f;
+    const float cg = sum_g > 0.0f ? (1.0f - mix) / sum_g : 0.0f;
+    float mass = 0.0f;
+    for (uint j = 0; j < N; ++j)
+        if (g[j] > 0.0f) mass += cl * lv[j] + cg * g[j];
+    const uint S = s + h;
+    __global int *c = cols + (size_t)b * S;
+    __global uchar *u = use + (size_t)b * S;
+    __global float *w = W + (size_t)b * s;
+    /* systematic sampling: target m is the first column whose running mass exceeds
+     * (m + off) / s of the total (numpy's searchsorted(side="right"), capped at N - 1) */
+    const float o1 = off1[b];
+    int chosen[3 * DTI_REC_KMAX], prev = -1;      /* the computed columns, kept for the checks */
+    float acc = 0.0f;
+    uint m = 0;
+    for (uint j = 0; j < N && m < s; ++j) {
+        const float pj = g[j] > 0.0f ? cl * lv[j] + cg * g[j] : 0.0f;
+        acc += pj;
+        while (m < s && (acc > ((float)m + o1) / (float)s * mass || j + 1 == N)) {
+            c[m] = (int)j;
+            chosen[m] = (int)j;
+            const int ok = mass > 0.0f && prev != (int)j;
+            prev = (int)j;
+            u[m] = (uchar)ok;
+            const float gn = g[j] / sqrt(fmax(sum_g2, 1e-30f));
+            w[m] = ok && pj > 0.0f ? gn * gn / ((float)s * pj / mass) : 0.0f;
+            ++m;
+        }
+    }
+    /* held-out: the uniform distribution over live columns, so target m is the live column of
+     * rank floor((m + off) / h * live) */
+    const float o2 = off2[b];
+    uint jj = 0;
+    int seen = 0, col = (int)N - 1;      /* seen: live columns before jj; col: the last of them */
+    for (uint m = 0; m < h; ++m) {
+        const int want = min((int)floor(((float)m + o2) / (float)h * (float)live), live - 1);
+        while (seen <= want && jj < N) {
+            if (g[jj] > 0.0f) {
+                ++seen;
+                col = (int)jj;
+            }
+            ++jj;
+        }
+        c[s + m] = col;
+        int ok = live > 0 && (m == 0 || prev != col);
+        prev = col;
+        for (uint q = 0; q < s; ++q)
+            if (chosen[q] == col) ok = 0;
+        u[s + m] = (uchar)ok;
+    }
+}
+
+__kernel void dti_rec_fit(const uint n, const uint N, const uint k, const uint s, const uint h,
+                          const uint nb, const float ridge, __global const float *G,
+                          __global const uchar *vexp, __global const int *nbr,
+                          __global const float *nbw, __global const int *lab,
+                          __global const float *comps, __global const int *cols,
+                          __global const uchar *use, __global const uchar *vals,
+                          __global const float *W, __global float *x_out,
+                          __global float *err_out)
+{
+    const uint b = get_global_id(0);
+    if (b >= n) return;
+    const uint S = s + h;
+    __global const int *c = cols + (size_t)b * S;
+    __global const uchar *u = use + (size_t)b * S;
+    __global const uchar *v = vals + (size_t)b * S;
+    __global const float *w = W + (size_t)b * s;
+    __global const int *q = nbr + (size_t)b * nb;
+    __global const float *qw = nbw + (size_t)b * nb;
+    __global const float *U = comps + (size_t)lab[b] * k * N;
+    float A[DTI_REC_KMAX * DTI_REC_KMAX], rhs[DTI_REC_KMAX];
+    for (uint a = 0; a < k; ++a) {
+        rhs[a] = 0.0f;
+        for (uint e = 0; e < k; ++e) A[a * k + e] = a == e ? ridge : 0.0f;
+    }
+    for (uint m = 0; m < s; ++m) {
+        if (!u[m] || !(w[m] > 0.0f)) continue;
+        const uint j = (uint)c[m];
+        float prior = 0.0f;
+        for (uint t = 0; t < nb; ++t) prior += qw[t] * (float)vexp[(size_t)q[t] * N + j];
+        const float r = (float)v[m] - prior;
+        for (uint a = 0; a < k; ++a) {
+            const float ua = w[m] * U[(size_t)a * N + j];
+            rhs[a] += ua * r;
+            for (uint e = 0; e <= a; ++e) A[a * k + e] += ua * U[(size_t)e * N + j];
+        }
+    }
+    /* Cholesky A = L L^T in place (lower triangle), then two triangular solves */
+    for (uint a = 0; a < k; ++a) {
+        for (uint e = 0; e <= a; ++e) {
+            float sum = A[a * k + e];
+            for (uint f = 0; f < e; ++f) sum -= A[a * k + f] * A[e * k + f];
+            if (a == e) A[a * k + a] = sqrt(fmax(sum, 1e-30f));
+            else A[a * k + e] = sum / A[e * k + e];
+        }
+    }
+    for (uint a = 0; a < k; ++a) {
+        float sum = rhs[a];
+        for (uint f = 0; f < a; ++f) sum -= A[a * k + f] * rhs[f];
+        rhs[a] = sum / A[a * k + a];
+    }
+    for (int a = (int)k - 1; a >= 0; --a) {
+        float sum = rhs[a];
+        for (uint f = (uint)a + 1; f < k; ++f) sum -= A[f * k + a] * rhs[f];
+        rhs[a] = sum / A[a * k + a];
+    }
+    __global float *x = x_out + (size_t)b * N;
+    for (uint j = 0; j < N; ++j) {
+        float val = 0.0f;
+        for (uint t = 0; t < nb; ++t) val += qw[t] * (float)vexp[(size_t)q[t] * N + j];
+        for (uint a = 0; a < k; ++a) val += rhs[a] * U[(size_t)a * N + j];
+        x[j] = clamp(val, 0.0f, 1.0f);
+    }
+    for (uint m = 0; m < s; ++m)
+        if (u[m]) x[c[m]] = (float)v[m];
+    __global const float *g = G + (size_t)b * N;
+    float num = 0.0f, den = 0.0f;
+    for (uint m = s; m < S; ++m) {
+        if (!u[m]) continue;
+        const float gj = g[c[m]], d = x[c[m]] - (float)v[m];
+        num += gj * gj * d * d;
+        den += gj * gj;
+    }
+    err_out[b] = den > 0.0f ? sqrt(num / den) : 0.0f;
+    for (uint m = s; m < S; ++m)
+        if (u[m]) x[c[m]] = (float)v[m];
+}
+
+__kernel void dti_rec_put(const uint n, const uint N, __global const int *at,
+                          __global const uchar *V, __global float *x)
+{
+    const size_t gid = get_global_id(0);
+    if (gid >= (size_t)n * N) return;
+    const size_t r = gid / N, j = gid % N;
+    x[(size_t)at[r] * N + j] = (float)V[gid];
+}
+
+__kernel void dti_rec_take(const uint n, const uint N, __global const int *at,
+                           __global const float *G, __global const float *x, __global float *T)
+{
+    const size_t gid = get_global_id(0);
+    if (gid >= (size_t)n * N) return;
+    const size_t r = gid / N, j = gid % N, src = (size_t)at[r] * N + j;
+    T[gid] = G[src] * x[src];
+}
+
+__kernel void dti_rec_project(const uint n, const uint N, const uint K,
+                              __global const float *G, __global const float *x,
+                              __global const float *tbasis, __global const int *cand,
+                              __global int *label_out, __global float *coef_out)
+{
+    const uint b = get_global_id(0);
+    if (b >= n) return;
+    __global const float *g = G + (size_t)b * N;
+    __global const float *xr = x + (size_t)b * N;
+    float best_a[DTI_REC_TKMAX], a[DTI_REC_TKMAX];
+    float best_e = 0.0f;
+    int best = -1;
+    for (uint t = 0; t < 2; ++t) {
+        const int c = cand[2 * b + t];
+        if (t == 1 && c == best) break;
+        __global const float *tb = tbasis + (size_t)c * (K + 1) * N;
+        for (uint e = 0; e < K; ++e) a[e] = 0.0f;
+        float norm = 0.0f;
+        for (uint j = 0; j < N; ++j) {
+            const float r = g[j] * xr[j] - tb[j];
+            norm += r * r;
+            for (uint e = 0; e < K; ++e) a[e] += tb[(size_t)(e + 1) * N + j] * r;
+        }
+        float err = norm;
+        for (uint e = 0; e < K; ++e) err -= a[e] * a[e];
+        if (best < 0 || err < best_e) {
+            best = c;
+            best_e = err;
+            for (uint e = 0; e < K; ++e) best_a[e] = a[e];
+        }
+    }
+    label_out[b] = best;
+    for (uint e = 0; e < K; ++e) coef_out[(size_t)b * K + e] = best_a[e];
+}
