@@ -32,12 +32,13 @@ from ..compression import LPCA
 from ..compression.pca import fit_subspaces
 from ..device import Runtime
 from .entries import FrameBuffers, row_colour
-from .reconstruct import fit_rows, heldout_error, leverage, sampling_probability, systematic
+from .reconstruct import leverage
+from .rows_device import RowKernels, read
 from .samples import (GATHER_SAMPLER, Gathers, _spread_bits, gather_frame, gather_samples,
                       view_samples)
 from .storage import DTIStore, check_space
 
-BLOCK_ROWS = 256          # rows reconstructed together (bounds the (B, K, N) temporaries)
+BLOCK_ENTRIES = 1 << 22   # entries of the rows reconstructed together (two float32 buffers)
 
 
 @dataclass
@@ -150,8 +151,10 @@ def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clust
     """(disk, memory) bytes the precompute will need, roughly."""
     P, N, F = settings.width * settings.height, settings.gathers, len(settings.frames)
     per_frame = P * (52 + 4 + 4 * t_components + 12) + (P * N * 4 if settings.keep_rows else 0)
-    disk = F * per_frame + n_explored * (N // 8 + 8) + clusters * (t_components + 10) * N * 4
-    memory = n_explored * N * 9 + BLOCK_ROWS * N * 4 * (t_components + 24) + P * N * 0
+    sample = min(P * F, 12000) * N * 4                 # the run-time model's fitting rows
+    disk = F * per_frame + n_explored * (N // 8 + 8) + clusters * (t_components + 10) * N * 4 \
+        + sample
+    memory = n_explored * N * 9 + 4 * BLOCK_ENTRIES * 4 + 3 * sample
     return int(disk * 1.2), int(memory * 1.5)
 
 
@@ -267,12 +270,13 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         store.save_npz(f"explored_{t:05d}.npz", rows=plan[t],
                        V=np.packbits(V.astype(bool), axis=1), rays=np.int64(rays))
         say("explore", (i + 1) / UF)
-    explored_V, explored_feat, explored_rays = [], [], 0
+    explored_V, explored_feat, frame_rays = [], [], []
     for t in uframes:
         z = store.load_npz(f"explored_{t:05d}.npz")
         explored_V.append(np.unpackbits(z["V"], axis=1, count=N))
         explored_feat.append(row_features(views[t][z["rows"]], t, diag, pixel))
-        explored_rays += int(z["rays"])
+        frame_rays.append(int(z["rays"]))
+    explored_rays = sum(frame_rays)
     explored_V = np.concatenate(explored_V)
     explored_feat = np.concatenate(explored_feat)
     t0 = _tick(stats, "explore", t0)
@@ -299,36 +303,33 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     C = len(v_comps)
     t0 = _tick(stats, "subspaces", t0)
 
-    # ---- 3. reconstruct every other row (pass 1: traces the entries it needs and stores them)
+    # ---- 3. reconstruct every other row (pass 1: traces the entries it needs and stores them,
+    # with the T rows of the run-time model's fitting sample)
     tree = cKDTree(explored_feat)
+    rk = RowKernels(rt, explored_V, v_comps, lev)
     ctx = _Context(views=views, plan=plan, explored_V=explored_V, v_labels=v_labels,
-                   v_comps=v_comps, lev=lev, tree=tree, diag=diag, pixel=pixel, d=d,
-                   settings=settings, offsets=np.cumsum([0] + [len(plan[t]) for t in
-                                                            uframes]))
+                   tree=tree, diag=diag, pixel=pixel, d=d, settings=settings,
+                   offsets=np.cumsum([0] + [len(plan[t]) for t in uframes]),
+                   explored_rays=frame_rays, rk=rk)
     sample = _fit_sample(settings.seed, uframes, views, d["fit_rows"])
-    kept = []
     for i, t in enumerate(uframes):
         if str(t) not in store.meta.get("frames", {}):    # else done before an interruption
-            traced, info, _ = _reconstruct_frame(fb(t), t, i, ctx, None, None)
+            traced, info, T = _reconstruct_frame(fb(t), t, i, ctx, None, sample[t])
             store.save_npz(f"traced_{t:05d}.npz", **traced)
+            store.save(f"sample_{t:05d}.npy", T)
             store.meta.setdefault("frames", {})[str(t)] = info
             store.flush()
         say("reconstruct", (i + 1) / UF)
     t0 = _tick(stats, "reconstruct", t0)
 
-    # ---- run-time compression: LPCA on a sample of reconstructed T rows (pass 2 replays the
-    # stored entries, no rays), then every row's cluster (the better of its two nearest sample
+    # ---- run-time compression: LPCA on the sample of reconstructed T rows, then (pass 2 replays
+    # the stored entries, no rays) every row's cluster (the better of its two nearest sample
     # rows' clusters) and coefficients
     kt, Ct = d["t_components"], d["t_clusters"]
     if not store.done("tmodel"):
-        rows_T, feats = [], []
-        for i, t in enumerate(uframes):
-            traced = store.load_npz(f"traced_{t:05d}.npz")
-            _, _, T = _reconstruct_frame(fb(t), t, i, ctx, traced, sample[t])
-            rows_T.append(T)
-            feats.append(row_features(views[t][sample[t]], t, diag, pixel))
-            say("run-time subspaces", 0.5 * (i + 1) / UF)
-        X = np.concatenate(rows_T).astype(np.float64)
+        X = np.concatenate([store.load(f"sample_{t:05d}.npy") for t in uframes])
+        feats = [row_features(views[t][sample[t]], t, diag, pixel) for t in uframes]
+        X = X.astype(np.float64)
         model = LPCA(n_clusters=min(Ct, len(X)), n_components=min(kt, N - 1),
                      max_iter=d["lpca_iterations"], init=d["lpca_init"], classify="brute",
                      random_state=settings.seed).fit(X)
@@ -338,16 +339,18 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
                        labels=model.labels_.astype(np.int32))
         store.mark("tmodel", {"lpca_iterations": int(model.n_iter_),
                               "objective": model.objective_["phi_var"], "rows": len(X)})
-        del X, rows_T
+        say("run-time subspaces", 1.0)
+        del X
+        for t in uframes:                # fitted: the sample rows are not needed again
+            store.file(f"sample_{t:05d}.npy").unlink(missing_ok=True)
     tbasis = store.load("tbasis.npy")                             # float32
     tm = store.load_npz("tmodel.npz")
     ttree, t_labels = cKDTree(tm["features"]), tm["labels"]
+    rk.set_tbasis(tbasis)
     for i, t in enumerate(uframes):
         if not store.has(f"colour_{t:05d}.npy"):
             traced = store.load_npz(f"traced_{t:05d}.npz")
-            valid = np.flatnonzero(views[t]["material"] >= 0)
-            _reconstruct_frame(fb(t), t, i, ctx, traced, valid, store=store,
-                               runtime=(tbasis, ttree, t_labels))
+            _reconstruct_frame(fb(t), t, i, ctx, traced, store=store, runtime=(ttree, t_labels))
             store.save(f"colour_{t:05d}.npy", row_colour(frames[t].materials, views[t]))
         say("run-time compression", (i + 1) / UF)
     t0 = _tick(stats, "run-time compression", t0)
@@ -390,14 +393,14 @@ class _Context:
     plan: dict
     explored_V: np.ndarray
     v_labels: np.ndarray
-    v_comps: np.ndarray
-    lev: np.ndarray
     tree: object
     diag: float
     pixel: float
     d: dict
     settings: Settings
     offsets: np.ndarray
+    explored_rays: list          # per unique frame: live entries of its explored rows
+    rk: RowKernels
 
 
 def scene_digest(scene) -> str:
@@ -433,16 +436,19 @@ def _fit_sample(seed: int, uframes: list, views: dict, n: int) -> dict:
 
 
 def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional[dict],
-                       want: Optional[np.ndarray], store: Optional[DTIStore] = None,
+                       sample: Optional[np.ndarray] = None, store: Optional[DTIStore] = None,
                        runtime=None) -> tuple:
-    """One frame's rows. Pass 1 (``traced`` None) traces what it needs and returns it (with the
-    frame's statistics); a replay (``traced`` given) rebuilds the same rows without rays and
-    returns the T rows of ``want`` (sorted row indices), or, with ``runtime``, writes the
-    frame's run-time labels and coefficients (and the T rows with keep_rows) to ``store``."""
-    settings, d = ctx.settings, ctx.d
+    """One frame's rows, block by block on the device (:class:`.rows_device.RowKernels`).
+    Pass 1 (``traced`` None) traces what it needs and returns it (with the frame's statistics)
+    and the T rows of ``sample`` (sorted row indices: the run-time model's fitting rows); the
+    replay (``traced`` given, with ``runtime``) rebuilds the same rows without rays and writes
+    the frame's run-time labels and coefficients (and the T rows with keep_rows) to ``store``.
+    """
+    settings, d, rk = ctx.settings, ctx.d, ctx.rk
     views = ctx.views[t]
     P, N = len(views), settings.gathers
     s, h, nb = d["entries_per_row"], d["heldout_per_row"], d["neighbours"]
+    S = s + h
     explored_rows = ctx.plan[t]
     mine = slice(ctx.offsets[i], ctx.offsets[i + 1])
     valid = views["material"] >= 0
@@ -450,125 +456,95 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional
     is_explored[explored_rows] = True
     todo = np.flatnonzero(valid & ~is_explored)
     feats = row_features(views, t, ctx.diag, ctx.pixel)
-    rays = dense_rays = fallback = 0
-    rng_root = [settings.seed, 31, int(t)]
+    rays, dense_rays, fallback = 0, ctx.explored_rays[i], 0
     n_todo = len(todo)
-    rec_vals = np.zeros((n_todo, s + h), bool)
+    # per-row sampling offsets: one stream a frame, so blocks change nothing
+    rng = np.random.default_rng([settings.seed, 31, int(t)])
+    off1, off2 = rng.uniform(size=n_todo), rng.uniform(size=n_todo)
+    rec_vals = np.zeros((n_todo, S), bool)
     rec_fail = np.zeros(n_todo, bool)
     fail_V = []
     if traced is not None:
-        rec_vals = np.unpackbits(traced["vals"], axis=1, count=s + h).astype(bool)
+        rec_vals = np.unpackbits(traced["vals"], axis=1, count=S).astype(bool)
         rec_fail = traced["fail"].astype(bool)
         fail_V = np.unpackbits(traced["fail_V"], axis=1, count=N) if rec_fail.any() else None
     want_mask = np.zeros(P, bool)
-    if want is not None:
-        want_mask[want] = True
+    if sample is not None:
+        want_mask[sample] = True
     out_T = np.zeros((int(want_mask.sum()), N), np.float32)
     where = np.cumsum(want_mask) - 1
-    kt = 0
     if runtime is not None:
-        tbasis, ttree, t_labels = runtime
-        kt = tbasis.shape[1] - 1
+        ttree, t_labels = runtime
         labels = np.full(P, -1, np.int32)
-        coef = np.zeros((P, kt), np.float32)
+        coef = np.zeros((P, rk.K), np.float32)
         keep = np.zeros((P, N), np.float32) if settings.keep_rows else None
+    block = max(64, BLOCK_ENTRIES // N)
 
-    def emit(rows, T):
-        T = T.astype(np.float32)
-        sel = want_mask[rows]
-        if sel.any():
-            out_T[where[rows[sel]]] = T[sel]
+    def emit(rows, d_g, d_x):           # what the host needs of a block's rows T = G x
+        sel = np.flatnonzero(want_mask[rows])
+        if len(sel):
+            out_T[where[rows[sel]]] = rk.take(d_g, d_x, sel)
         if runtime is None:
             return
         _, cand = ttree.query(row_features(views[rows], t, ctx.diag, ctx.pixel), k=2)
-        best, best_err, best_coef = None, None, None
-        for c in (t_labels[cand[:, 0]], t_labels[cand[:, 1]]):       # two candidates, no loop
-            tb = tbasis[c]                                           # over rows or clusters
-            a = np.einsum("bkn,bn->bk", tb[:, 1:], T - tb[:, 0])
-            e = np.sum((T - tb[:, 0]) ** 2, axis=1) - np.sum(a * a, axis=1)
-            if best is None:
-                best, best_err, best_coef = c.copy(), e, a
-            else:
-                better = e < best_err
-                best[better], best_coef[better] = c[better], a[better]
-                best_err = np.minimum(e, best_err)
-        labels[rows], coef[rows] = best, best_coef
+        cand = t_labels[np.asarray(cand).reshape(len(rows), -1)]
+        if cand.shape[1] == 1:
+            cand = np.repeat(cand, 2, axis=1)
+        labels[rows], coef[rows] = rk.project(d_g, d_x, cand)
         if keep is not None:
-            keep[rows] = T
+            keep[rows] = rk.take(d_g, d_x, np.arange(len(rows)))
 
-    for b0 in range(0, len(explored_rows), BLOCK_ROWS):             # explored rows: exact
-        rows = explored_rows[b0:b0 + BLOCK_ROWS]
-        if want is not None and runtime is None and not want_mask[rows].any():
-            continue
-        G, _ = fbuf.rows(rows, trace=False)
-        dense_rays += int(np.count_nonzero(G > 0))
-        emit(rows, G * ctx.explored_V[mine][b0:b0 + len(rows)])
+    for b0 in range(0, len(explored_rows), block):                  # explored rows: exact
+        rows = explored_rows[b0:b0 + block]
+        d_rows, d_g = fbuf.rows_g_device(rows)
+        d_x = rk.rows_buffer(len(rows))
+        rk.put(d_x, np.arange(len(rows)), ctx.explored_V[mine][b0:b0 + len(rows)])
+        emit(rows, d_g, d_x)
     fail_at = 0
-    for bi, b0 in enumerate(range(0, n_todo, BLOCK_ROWS)):
-        rows = todo[b0:b0 + BLOCK_ROWS]
+    k_nb = min(nb, len(ctx.explored_V))
+    for b0 in range(0, n_todo, block):
+        rows = todo[b0:b0 + block]
         blk = slice(b0, b0 + len(rows))
-        n_fail = int(rec_fail[blk].sum()) if traced is not None else 0
-        if want is not None and runtime is None and not want_mask[rows].any():
-            fail_at += n_fail
-            continue
         B = len(rows)
-        G, _ = fbuf.rows(rows, trace=False)
-        G = G.astype(np.float64)
-        dense_rays += int(np.count_nonzero(G > 0))
-        dist, idx = ctx.tree.query(feats[rows], k=min(nb, len(ctx.explored_V)))
+        d_rows, d_g = fbuf.rows_g_device(rows)
+        dist, idx = ctx.tree.query(feats[rows], k=k_nb)
         dist, idx = dist.reshape(B, -1), idx.reshape(B, -1)
         w = 1.0 / np.maximum(dist, 1e-9)
         w /= w.sum(axis=1, keepdims=True)
-        prior = np.einsum("bq,bqn->bn", w, ctx.explored_V[idx].astype(np.float64))
         lab = ctx.v_labels[idx[:, 0]]
-        rng = np.random.default_rng(rng_root + [bi])
-        p = sampling_probability(ctx.lev[lab], G, d["leverage_mix"])
-        cols, ok = systematic(p, s, rng.uniform(size=B))
-        live = (G > 0).astype(np.float64)
-        hcols, hok = systematic(live / np.maximum(live.sum(1, keepdims=True), 1), h,
-                                rng.uniform(size=B))
-        hok &= ~np.any(hcols[:, :, None] == cols[:, None, :], axis=2)
-        use = np.concatenate([ok, hok], axis=1)
+        ch = rk.choose(d_g, lab, off1[blk], off2[blk], s, h, d["leverage_mix"])
+        live = read(ctx.rk.rt, ch["live"], B, np.int32)
+        dense_rays += int(live.sum())
         if traced is None:
-            rr = np.repeat(rows[:, None], s + h, axis=1)
-            cc = np.concatenate([cols, hcols], axis=1)
-            _, Vp = fbuf.pairs(rr[use], cc[use])
-            rays += int(use.sum())
-            rec_vals[blk][use] = Vp.astype(bool)
-        vals = np.where(use, rec_vals[blk], False).astype(np.float64)
-        g_sel = np.take_along_axis(G, cols, axis=1)
-        p_sel = np.take_along_axis(p, cols, axis=1)
-        norm = np.maximum(np.sum(G * G, axis=1, keepdims=True), 1e-300)
-        W = np.where(ok, g_sel ** 2 / np.maximum(s * p_sel, 1e-300) / norm, 0.0)
-        x = fit_rows(prior, ctx.v_comps[lab], cols, vals[:, :s], W, d["ridge"] / N)
-        np.clip(x, 0.0, 1.0, out=x)
-        np.put_along_axis(x, cols, np.where(ok, vals[:, :s], np.take_along_axis(x, cols, 1)), 1)
+            d_v = fbuf.chosen_device(d_rows, B, S, ch["cols"], ch["use"])
+            rays += int(read(rk.rt, ch["use"], (B, S), np.uint8).sum())
+            rec_vals[blk] = read(rk.rt, d_v, (B, S), np.uint8).astype(bool)
+        else:
+            d_v = rk.vals(rec_vals[blk].astype(np.uint8))
+        d_x, err = rk.fit(d_g, idx, w, ch, d_v, B, s, h, d["ridge"] / N)
         if traced is None:
-            err = heldout_error(x, hcols, vals[:, s:], G, hok)
             bad = err > settings.target_error
             rec_fail[blk] = bad
         else:
             bad = rec_fail[blk]
-        np.put_along_axis(x, hcols, np.where(hok, vals[:, s:], np.take_along_axis(x, hcols, 1)),
-                          1)
-        if bad.any():
+        n_bad = int(bad.sum())
+        if n_bad:
             if traced is None:
                 _, Vf = fbuf.rows(rows[bad])
                 fail_V.append(Vf)
-                rays += int(np.count_nonzero(G[bad] > 0))
+                rays += int(live[bad].sum())
             else:
-                Vf = fail_V[fail_at:fail_at + n_fail]
-            x[bad] = Vf
-            fallback += int(bad.sum())
-        fail_at += n_fail
-        emit(rows, G * x)
+                Vf = fail_V[fail_at:fail_at + n_bad]
+            rk.put(d_x, np.flatnonzero(bad), Vf)
+            fallback += n_bad
+        fail_at += n_bad
+        emit(rows, d_g, d_x)
     if runtime is not None:
         store.save(f"coef_{t:05d}.npy", coef)
         if keep is not None:
             store.save(f"rows_{t:05d}.npy", keep)
         store.save(f"labels_{t:05d}.npy", labels)
-    if traced is not None:
-        return None, None, out_T
+        return None, None, None
     fv = np.concatenate(fail_V) if fail_V else np.zeros((0, N), np.uint8)
     record = {"vals": np.packbits(rec_vals, axis=1), "fail": rec_fail,
               "fail_V": np.packbits(fv.astype(bool), axis=1)}

@@ -42,10 +42,19 @@ class RowKernels:
         self.d_lev = buf(lev, np.float32)
         self.d_tbasis, self.K = None, 0
         if tbasis is not None:
-            self.K = tbasis.shape[1] - 1
-            if self.K > TKMAX:
-                raise ValueError(f"t_components {self.K} > {TKMAX}, the kernels' limit")
-            self.d_tbasis = buf(tbasis, np.float32)
+            self.set_tbasis(tbasis)
+
+    def set_tbasis(self, tbasis: np.ndarray) -> None:
+        """The run-time bases (C, K + 1, N), mean first."""
+        self.K = tbasis.shape[1] - 1
+        if self.K > TKMAX:
+            raise ValueError(f"t_components {self.K} > {TKMAX}, the kernels' limit")
+        self.d_tbasis = cl.Buffer(self.rt.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                                  hostbuf=np.ascontiguousarray(tbasis, np.float32))
+
+    def rows_buffer(self, n: int) -> cl.Buffer:
+        """The block's x rows (float32 (n, N)), as :meth:`fit` writes them."""
+        return self._slot("x", 4 * n * self.N)
 
     def _slot(self, name: str, nbytes: int) -> cl.Buffer:
         """A device buffer of at least ``nbytes`` kept between blocks (grown when too small):
@@ -87,7 +96,7 @@ class RowKernels:
             h: int, ridge: float) -> tuple:
         """(d_x float32 (n, N) on the device, err (n,) on the host) of a block."""
         nb = nbr.shape[1]
-        d_x = self._slot("x", 4 * n * self.N)
+        d_x = self.rows_buffer(n)
         d_err = self._slot("err", 4 * n)
         launch(self.rt, self._k("dti_rec_fit"), n, np.uint32(n), np.uint32(self.N),
                np.uint32(self.k), np.uint32(s), np.uint32(h), np.uint32(nb), np.float32(ridge),
