@@ -13,7 +13,7 @@ from typing import Optional
 import numpy as np
 import pyopencl as cl
 
-from ..accel.bvh import triangle_soup
+from ..accel.bvh import build_bvh, triangle_soup
 from ..accel.device_bvh import DeviceBVH
 from ..core.brdf import brdf_eval_numpy
 from ..core.launch import global_size, local_size_for
@@ -72,13 +72,17 @@ class FrameBuffers:
     """One frame on the device: BVH, view samples, gathers, material table."""
 
     def __init__(self, rt: Runtime, frame_scene, views: np.ndarray, gathers: dict,
-                 r2_min: Optional[float] = None):
+                 r2_min: Optional[float] = None, bvh=None):
+        """``bvh``: the frame's host BVH (:func:`pyclrender.accel.bvh.build_bvh`) if already
+        built (a pass over the frames again), else built here."""
         mf = cl.mem_flags
         ro = mf.READ_ONLY | mf.COPY_HOST_PTR
         self.rt = rt
         self.scene = frame_scene
-        self.bvh = DeviceBVH.from_triangles(rt, triangle_soup(frame_scene.vertices,
-                                                              frame_scene.triangles))
+        if bvh is None:
+            bvh = build_bvh(triangle_soup(frame_scene.vertices, frame_scene.triangles))
+        self.host_bvh = bvh
+        self.bvh = DeviceBVH(rt, bvh)
         self.views, self.gathers = views, gathers
         vflat, vmat = pack_views(views)
         self.n_views, self.n_gathers = len(views), len(gathers["position"])

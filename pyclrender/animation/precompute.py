@@ -78,8 +78,10 @@ def derived(settings: Settings, n_explored: int) -> dict:
             "neighbours": 4, "leverage_mix": 0.5,
             # measured on reconstructed T rows: random seeds and 8 rounds fit within 1 % of
             # SortMeans++ and 15 rounds at a third of the time; brute classification was faster
-            # than SortCluster's bounds at these sizes (labels are identical either way)
-            "lpca_init": "random", "lpca_iterations": 8, **settings.tuning}
+            # than SortCluster's bounds at these sizes (labels are identical either way), and than
+            # "brute-device" on 2-core PoCL (16.7 s against 13 s at 320x180, 256 gathers)
+            "lpca_init": "random", "lpca_iterations": 8, "lpca_classify": "brute",
+            **settings.tuning}
 
 
 def _morton2(w: int, h: int) -> np.ndarray:
@@ -252,13 +254,15 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     store.meta["derived"] = d
     store.flush()
 
-    buffers = {}
+    buffers, bvhs = {}, {}
 
-    def fb(t):                  # one frame on the device, made when first needed
-        if t not in buffers:
+    def fb(t):                  # one frame on the device, made when first needed; its host BVH
+        if t not in buffers:    # kept for the later passes over the frames
             buffers.clear()
             buffers[t] = FrameBuffers(rt, frames[t], views[t],
-                                      {**gather_frame(frames[t], scene, gathers)})
+                                      {**gather_frame(frames[t], scene, gathers)},
+                                      bvh=bvhs.get(t))
+            bvhs[t] = buffers[t].host_bvh
         return buffers[t]
 
     todo = [t for t in uframes if not store.has(f"explored_{t:05d}.npz")]
@@ -288,8 +292,8 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         fit_rows_idx = np.sort(rng.permutation(n_explored)[:min(n_explored, 6000)])
         X = explored_V[fit_rows_idx].astype(np.float64)
         model = LPCA(n_clusters=min(C, len(X)), n_components=min(k, N - 1),
-                     max_iter=d["lpca_iterations"], init=d["lpca_init"], classify="brute",
-                     random_state=settings.seed).fit(X)
+                     max_iter=d["lpca_iterations"], init=d["lpca_init"],
+                     classify=d["lpca_classify"], device=rt, random_state=settings.seed).fit(X)
         labels = model.predict(explored_V.astype(np.float64))
         store.save_npz("vmodel.npz", means=model.means_.astype(np.float32),
                        components=model.components_.astype(np.float32),
@@ -331,8 +335,8 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         feats = [row_features(views[t][sample[t]], t, diag, pixel) for t in uframes]
         X = X.astype(np.float64)
         model = LPCA(n_clusters=min(Ct, len(X)), n_components=min(kt, N - 1),
-                     max_iter=d["lpca_iterations"], init=d["lpca_init"], classify="brute",
-                     random_state=settings.seed).fit(X)
+                     max_iter=d["lpca_iterations"], init=d["lpca_init"],
+                     classify=d["lpca_classify"], device=rt, random_state=settings.seed).fit(X)
         store.save("tbasis.npy", np.concatenate([model.means_[:, None], model.components_],
                                                 axis=1).astype(np.float32))
         store.save_npz("tmodel.npz", features=np.concatenate(feats).astype(np.float32),
