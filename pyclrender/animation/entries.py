@@ -210,6 +210,9 @@ class FrameBuffers:
         else:
             raise ValueError(f"at must be 'view' or 'gather', got {at!r}")
         d_l = cl.Buffer(self.rt.ctx, ro, hostbuf=table)
+        # held until this call comes again (its launch long done by then), not released while
+        # the launch may still be queued (see shade_device)
+        self.__dict__.setdefault("_light_tables", {})[at] = d_l
         d_out = out if out is not None else cl.Buffer(self.rt.ctx, mf.READ_WRITE, 12 * n)
         knl = self.rt.kernel("dti.cl", "dti_direct")
         launch(self.rt, knl, n, np.uint32(n), pts, np.int32(stride), mat, np.int32(diffuse),
@@ -307,17 +310,20 @@ def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
     C, K1, N = s.basis.shape
     P = len(s.labels)
     buf = lambda a, dt: cl.Buffer(rt.ctx, ro, hostbuf=np.ascontiguousarray(a, dt))  # noqa: E731
+    # every buffer made (and held) before the first launch: buffers made or released between
+    # launches were seen to make Oclgrind flag fully written buffers as uninitialised
     d_basis, d_rad = buf(s.basis, np.float32), buf(s.radiance, np.float32)
     d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * C * K1)
-    launch(rt, rt.kernel("dti.cl", "dti_project"), C * K1, np.uint32(C), np.uint32(K1),
-           np.uint32(N), d_basis, d_rad, d_proj)
     ind, beauty = np.zeros((P, 3), np.float32), np.zeros((P, 3), np.float32)
     d_ind = cl.Buffer(rt.ctx, mf.WRITE_ONLY, ind.nbytes)
     d_b = cl.Buffer(rt.ctx, mf.WRITE_ONLY, beauty.nbytes)
     coef = s.coef if s.coef.size else np.zeros((P, 1), np.float32)
-    launch(rt, rt.kernel("dti.cl", "dti_shade"), P, np.uint32(P), np.uint32(K1 - 1),
-           buf(s.labels, np.int32), buf(coef, np.float32), buf(s.colour, np.float32), d_proj,
-           buf(s.direct, np.float32), d_ind, d_b)
+    d_lab, d_coef = buf(s.labels, np.int32), buf(coef, np.float32)
+    d_col, d_dir = buf(s.colour, np.float32), buf(s.direct, np.float32)
+    launch(rt, rt.kernel("dti.cl", "dti_project"), C * K1, np.uint32(C), np.uint32(K1),
+           np.uint32(N), d_basis, d_rad, d_proj)
+    launch(rt, rt.kernel("dti.cl", "dti_shade"), P, np.uint32(P), np.uint32(K1 - 1), d_lab,
+           d_coef, d_col, d_proj, d_dir, d_ind, d_b)
     cl.enqueue_copy(rt.queue, ind, d_ind)
     cl.enqueue_copy(rt.queue, beauty, d_b)
     return ind, beauty

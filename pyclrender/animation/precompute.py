@@ -307,8 +307,7 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     C = len(v_comps)
     t0 = _tick(stats, "subspaces", t0)
 
-    # ---- 3. reconstruct every other row (pass 1: traces the entries it needs and stores them,
-    # with the T rows of the run-time model's fitting sample)
+    # ---- 3. reconstruct every other row
     tree = cKDTree(explored_feat)
     rk = RowKernels(rt, explored_V, v_comps, lev)
     ctx = _Context(views=views, plan=plan, explored_V=explored_V, v_labels=v_labels,
@@ -316,19 +315,20 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
                    offsets=np.cumsum([0] + [len(plan[t]) for t in uframes]),
                    explored_rays=frame_rays, rk=rk)
     sample = _fit_sample(settings.seed, uframes, views, d["fit_rows"])
+    # the run-time model's fitting rows first (reconstructed as they will be in the full pass:
+    # their entries are traced twice, counted once)
     for i, t in enumerate(uframes):
-        if str(t) not in store.meta.get("frames", {}):    # else done before an interruption
-            traced, info, T = _reconstruct_frame(fb(t), t, i, ctx, None, sample[t])
-            store.save_npz(f"traced_{t:05d}.npz", **traced)
+        if not store.done("tmodel") and not store.has(f"sample_{t:05d}.npy"):
+            info, T = _reconstruct_frame(fb(t), t, i, ctx, only=sample[t])
             store.save(f"sample_{t:05d}.npy", T)
-            store.meta.setdefault("frames", {})[str(t)] = info
+            store.meta.setdefault("sample_rays", {})[str(t)] = info["rays"]
             store.flush()
-        say("reconstruct", (i + 1) / UF)
-    t0 = _tick(stats, "reconstruct", t0)
+        say("run-time sample", (i + 1) / UF)
+    t0 = _tick(stats, "sample rows", t0)
 
-    # ---- run-time compression: LPCA on the sample of reconstructed T rows, then (pass 2 replays
-    # the stored entries, no rays) every row's cluster (the better of its two nearest sample
-    # rows' clusters) and coefficients
+    # ---- run-time compression: LPCA on the sample's T rows; then the full pass: every row
+    # reconstructed and given its cluster (the better of its two nearest sample rows' clusters)
+    # and coefficients
     kt, Ct = d["t_components"], d["t_clusters"]
     if not store.done("tmodel"):
         X = np.concatenate([store.load(f"sample_{t:05d}.npy") for t in uframes])
@@ -347,17 +347,20 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         del X
         for t in uframes:                # fitted: the sample rows are not needed again
             store.file(f"sample_{t:05d}.npy").unlink(missing_ok=True)
+    t0 = _tick(stats, "run-time subspaces", t0)
     tbasis = store.load("tbasis.npy")                             # float32
     tm = store.load_npz("tmodel.npz")
     ttree, t_labels = cKDTree(tm["features"]), tm["labels"]
     rk.set_tbasis(tbasis)
     for i, t in enumerate(uframes):
-        if not store.has(f"colour_{t:05d}.npy"):
-            traced = store.load_npz(f"traced_{t:05d}.npz")
-            _reconstruct_frame(fb(t), t, i, ctx, traced, store=store, runtime=(ttree, t_labels))
+        if str(t) not in store.meta.get("frames", {}):    # else done before an interruption
+            info, _ = _reconstruct_frame(fb(t), t, i, ctx, store=store,
+                                         runtime=(ttree, t_labels))
             store.save(f"colour_{t:05d}.npy", row_colour(frames[t].materials, views[t]))
-        say("run-time compression", (i + 1) / UF)
-    t0 = _tick(stats, "run-time compression", t0)
+            store.meta.setdefault("frames", {})[str(t)] = info
+            store.flush()
+        say("reconstruct", (i + 1) / UF)
+    t0 = _tick(stats, "reconstruct", t0)
 
     fr = store.meta["frames"]
     C = len(tbasis)
@@ -376,6 +379,8 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         "rays_over_dense": stats.rays / max(stats.dense_rays, 1),
         "fallback_fraction": stats.fallback_rows / max(stats.reconstructed_rows, 1),
         "clusters": C, "components": kt, "rays": stats.rays,
+        # the fitting sample's entries, traced again in the full pass (counted once above)
+        "rays_repeated": int(sum(store.meta.get("sample_rays", {}).values())),
         "precompute_s": sum(stats.seconds.values())}
     store.meta["complete"] = True
     store.flush()
@@ -439,15 +444,16 @@ def _fit_sample(seed: int, uframes: list, views: dict, n: int) -> dict:
             for i, t in enumerate(uframes)}
 
 
-def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional[dict],
-                       sample: Optional[np.ndarray] = None, store: Optional[DTIStore] = None,
-                       runtime=None) -> tuple:
-    """One frame's rows, block by block on the device (:class:`.rows_device.RowKernels`).
-    Pass 1 (``traced`` None) traces what it needs and returns it (with the frame's statistics)
-    and the T rows of ``sample`` (sorted row indices: the run-time model's fitting rows); the
-    replay (``traced`` given, with ``runtime``) rebuilds the same rows without rays and writes
-    the frame's run-time labels and coefficients (and the T rows with keep_rows) to ``store``.
-    """
+def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[np.ndarray] = None,
+                       store: Optional[DTIStore] = None, runtime=None) -> tuple:
+    """One frame's rows, block by block on the device (:class:`.rows_device.RowKernels`): the
+    entries each row needs are traced, the row fitted and checked (rows failing the check traced
+    in full). ``only`` (sorted row indices): just those rows, returning (info, their T rows) -
+    the run-time model's fitting sample, before that model exists. Else every row, with
+    ``runtime`` = (tree, labels) of the run-time model: writes the frame's run-time labels and
+    coefficients (and the T rows with keep_rows) to ``store`` and returns (info, None).
+    A row's result depends on nothing but itself (its offsets are drawn per row from one stream
+    a frame), so a row reconstructed in both calls comes out the same in both."""
     settings, d, rk = ctx.settings, ctx.d, ctx.rk
     views = ctx.views[t]
     P, N = len(views), settings.gathers
@@ -459,22 +465,20 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional
     is_explored = np.zeros(P, bool)
     is_explored[explored_rows] = True
     todo = np.flatnonzero(valid & ~is_explored)
-    feats = row_features(views, t, ctx.diag, ctx.pixel)
-    rays, dense_rays, fallback = 0, ctx.explored_rays[i], 0
-    n_todo = len(todo)
-    # per-row sampling offsets: one stream a frame, so blocks change nothing
     rng = np.random.default_rng([settings.seed, 31, int(t)])
-    off1, off2 = rng.uniform(size=n_todo), rng.uniform(size=n_todo)
-    rec_vals = np.zeros((n_todo, S), bool)
-    rec_fail = np.zeros(n_todo, bool)
-    fail_V = []
-    if traced is not None:
-        rec_vals = np.unpackbits(traced["vals"], axis=1, count=S).astype(bool)
-        rec_fail = traced["fail"].astype(bool)
-        fail_V = np.unpackbits(traced["fail_V"], axis=1, count=N) if rec_fail.any() else None
+    off1, off2 = rng.uniform(size=len(todo)), rng.uniform(size=len(todo))
+    exp_at = np.arange(len(explored_rows))
+    if only is not None:
+        keep_e, keep_t = np.isin(explored_rows, only), np.isin(todo, only)
+        explored_rows, exp_at = explored_rows[keep_e], exp_at[keep_e]
+        todo, off1, off2 = todo[keep_t], off1[keep_t], off2[keep_t]
+    feats = row_features(views, t, ctx.diag, ctx.pixel)
+    rays, fallback = 0, 0
+    dense_rays = ctx.explored_rays[i] if only is None else 0
+    n_todo = len(todo)
     want_mask = np.zeros(P, bool)
-    if sample is not None:
-        want_mask[sample] = True
+    if only is not None:
+        want_mask[only] = True
     out_T = np.zeros((int(want_mask.sum()), N), np.float32)
     where = np.cumsum(want_mask) - 1
     if runtime is not None:
@@ -502,9 +506,8 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional
         rows = explored_rows[b0:b0 + block]
         d_rows, d_g = fbuf.rows_g_device(rows)
         d_x = rk.rows_buffer(len(rows))
-        rk.put(d_x, np.arange(len(rows)), ctx.explored_V[mine][b0:b0 + len(rows)])
+        rk.put(d_x, np.arange(len(rows)), ctx.explored_V[mine][exp_at[b0:b0 + len(rows)]])
         emit(rows, d_g, d_x)
-    fail_at = 0
     k_nb = min(nb, len(ctx.explored_V))
     for b0 in range(0, n_todo, block):
         rows = todo[b0:b0 + block]
@@ -517,41 +520,24 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, traced: Optional
         w /= w.sum(axis=1, keepdims=True)
         lab = ctx.v_labels[idx[:, 0]]
         ch = rk.choose(d_g, lab, off1[blk], off2[blk], s, h, d["leverage_mix"])
-        live = read(ctx.rk.rt, ch["live"], B, np.int32)
+        live = read(rk.rt, ch["live"], B, np.int32)
         dense_rays += int(live.sum())
-        if traced is None:
-            d_v = fbuf.chosen_device(d_rows, B, S, ch["cols"], ch["use"])
-            rays += int(read(rk.rt, ch["use"], (B, S), np.uint8).sum())
-            rec_vals[blk] = read(rk.rt, d_v, (B, S), np.uint8).astype(bool)
-        else:
-            d_v = rk.vals(rec_vals[blk].astype(np.uint8))
+        d_v = fbuf.chosen_device(d_rows, B, S, ch["cols"], ch["use"])
+        rays += int(read(rk.rt, ch["use"], (B, S), np.uint8).sum())
         d_x, err = rk.fit(d_g, idx, w, ch, d_v, B, s, h, d["ridge"] / N)
-        if traced is None:
-            bad = err > settings.target_error
-            rec_fail[blk] = bad
-        else:
-            bad = rec_fail[blk]
-        n_bad = int(bad.sum())
-        if n_bad:
-            if traced is None:
-                _, Vf = fbuf.rows(rows[bad])
-                fail_V.append(Vf)
-                rays += int(live[bad].sum())
-            else:
-                Vf = fail_V[fail_at:fail_at + n_bad]
+        bad = err > settings.target_error
+        if bad.any():
+            _, Vf = fbuf.rows(rows[bad])
+            rays += int(live[bad].sum())
             rk.put(d_x, np.flatnonzero(bad), Vf)
-            fallback += n_bad
-        fail_at += n_bad
+            fallback += int(bad.sum())
         emit(rows, d_g, d_x)
+    info = {"explored": int(len(explored_rows)), "reconstructed": int(n_todo),
+            "fallback": fallback, "rays": rays, "dense_rays": dense_rays}
     if runtime is not None:
         store.save(f"coef_{t:05d}.npy", coef)
         if keep is not None:
             store.save(f"rows_{t:05d}.npy", keep)
         store.save(f"labels_{t:05d}.npy", labels)
-        return None, None, None
-    fv = np.concatenate(fail_V) if fail_V else np.zeros((0, N), np.uint8)
-    record = {"vals": np.packbits(rec_vals, axis=1), "fail": rec_fail,
-              "fail_V": np.packbits(fv.astype(bool), axis=1)}
-    info = {"explored": int(len(explored_rows)), "reconstructed": int(n_todo),
-            "fallback": fallback, "rays": rays, "dense_rays": dense_rays}
-    return record, info, out_T
+        return info, None
+    return info, out_T

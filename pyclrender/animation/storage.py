@@ -9,7 +9,9 @@ and, being deterministic, ends bit-identical to an uninterrupted one. The folder
 - ``views_F.npy``: VIEW_DTYPE (H * W,) deep framebuffer of frame F
 - ``explored_F.npz``: rows (explored view samples), V (packed bits of their full rows)
 - ``vmodel.npz``: the V subspaces (LPCA means and components) and the explored rows' labels
-- ``tbasis.npy``: (C, K + 1, N) run-time T bases, mean first
+- ``sample_F.npy``: T rows of the run-time model's fitting sample (deleted once it is fitted)
+- ``tbasis.npy``, ``tmodel.npz``: (C, K + 1, N) run-time T bases, mean first; the sample rows'
+  features and labels (each row's candidate clusters)
 - ``labels_F.npy``, ``coef_F.npy``, ``colour_F.npy``: run-time cluster, coefficients and rgb
   factor of each view sample; ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the
   reconstructed T rows before run-time compression
