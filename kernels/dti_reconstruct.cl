@@ -153,7 +153,15 @@ __kernel void dti_rec_fit(const uint n, const uint N, const uint k, const uint s
         rhs[a] = sum / A[a * k + a];
     }
     __global float *x = x_out + (size_t)b * N;
-    for (uint j = 0; j < N; ++j) {
+    uint j = 0;
+    for (; j + 4 <= N; j += 4) {         /* 4 columns at a time: contiguous loads per row */
+        float4 val = (float4)(0.0f);
+        for (uint t = 0; t < nb; ++t)
+            val += qw[t] * convert_float4(vload4(0, vexp + (size_t)q[t] * N + j));
+        for (uint a = 0; a < k; ++a) val += rhs[a] * vload4(0, U + (size_t)a * N + j);
+        vstore4(clamp(val, 0.0f, 1.0f), 0, x + j);
+    }
+    for (; j < N; ++j) {
         float val = 0.0f;
         for (uint t = 0; t < nb; ++t) val += qw[t] * (float)vexp[(size_t)q[t] * N + j];
         for (uint a = 0; a < k; ++a) val += rhs[a] * U[(size_t)a * N + j];
@@ -208,12 +216,25 @@ __kernel void dti_rec_project(const uint n, const uint N, const uint K,
         const int c = cand[2 * b + t];
         if (t == 1 && c == best) break;
         __global const float *tb = tbasis + (size_t)c * (K + 1) * N;
-        for (uint e = 0; e < K; ++e) a[e] = 0.0f;
+        /* one pass over the row per basis vector (the row stays in cache): a scalar
+         * accumulator each, 4 columns at a time */
         float norm = 0.0f;
-        for (uint j = 0; j < N; ++j) {
-            const float r = g[j] * xr[j] - tb[j];
-            norm += r * r;
-            for (uint e = 0; e < K; ++e) a[e] += tb[(size_t)(e + 1) * N + j] * r;
+        for (uint e = 0; e <= K; ++e) {
+            __global const float *ub = tb + (size_t)e * N;
+            float4 acc4 = (float4)(0.0f);
+            float acc = 0.0f;
+            uint j = 0;
+            for (; j + 4 <= N; j += 4) {
+                const float4 r = vload4(0, g + j) * vload4(0, xr + j) - vload4(0, tb + j);
+                acc4 += (e == 0 ? r : vload4(0, ub + j)) * r;
+            }
+            for (; j < N; ++j) {
+                const float r = g[j] * xr[j] - tb[j];
+                acc += (e == 0 ? r : ub[j]) * r;
+            }
+            acc += (acc4.x + acc4.y) + (acc4.z + acc4.w);
+            if (e == 0) norm = acc;
+            else a[e - 1] = acc;
         }
         float err = norm;
         for (uint e = 0; e < K; ++e) err -= a[e] * a[e];
