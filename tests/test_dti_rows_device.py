@@ -3,8 +3,14 @@ on every device: the choice of entries, their shadow rays, the subspace fit with
 check, the row moves, and the run-time projection. Bounds: chosen columns may differ from the
 float64 reference only where a sampling target is within float32 rounding of a boundary (at most
 1 % of them here); given the same entries, rows agree to 2e-4 and coefficients to 1e-4
-relative."""
+relative.
+
+Each kernel reads inputs uploaded from the host, not the previous kernel's output buffers: in
+long runs Oclgrind flags reads of buffers an earlier kernel wrote in full as uninitialised,
+depending on what ran before in the process (seen here and in CI on dti_shade; a re-upload of
+the same bytes silences it), and the chain itself is tested by the pipeline tests."""
 import numpy as np
+import pyopencl as cl
 
 from pyclrender.animation.entries import FrameBuffers
 from pyclrender.animation.reconstruct import leverage
@@ -30,6 +36,11 @@ def setup(rt, rng):
     return fb, rows, comps, vexp, n
 
 
+def up(rt, a):
+    return cl.Buffer(rt.ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                     hostbuf=np.ascontiguousarray(a))
+
+
 def test_choice_trace_fit_and_projection_equal_numpy(rt, rng):
     fb, rows, comps, vexp, N = setup(rt, rng)
     B = len(rows)
@@ -40,6 +51,7 @@ def test_choice_trace_fit_and_projection_equal_numpy(rt, rng):
     rk = RowKernels(rt, vexp, comps, lev)
     d_rows, d_g = fb.rows_g_device(rows)
     G = read(rt, d_g, (B, N), np.float32)
+    d_rows, d_g = up(rt, rows.astype(np.int32)), up(rt, G)
     ch = rk.choose(d_g, lab, off1, off2, s, h, mix)
     got = {"cols": read(rt, ch["cols"], (B, s + h), np.int32),
            "use": read(rt, ch["use"], (B, s + h), np.uint8).astype(bool),
@@ -57,8 +69,11 @@ def test_choice_trace_fit_and_projection_equal_numpy(rt, rng):
     for b in range(B):
         c, u = got["cols"][b], got["use"][b]
         assert not set(c[s:][u[s:]]) & set(c[:s])
+    ch = {"cols": up(rt, got["cols"]), "use": up(rt, got["use"].astype(np.uint8)),
+          "W": up(rt, got["W"]), "lab": up(rt, lab)}
     d_v = fb.chosen_device(d_rows, B, s + h, ch["cols"], ch["use"])
     vals = read(rt, d_v, (B, s + h), np.uint8)
+    d_v = up(rt, vals)
     # the fit, given the kernel's entries and weights
     nbr = rng.integers(0, len(vexp), (B, 4)).astype(np.int32)
     nbw = rng.uniform(0.1, 1, (B, 4))
@@ -74,9 +89,11 @@ def test_choice_trace_fit_and_projection_equal_numpy(rt, rng):
     # row moves: explored / fallen-back rows in, T rows out
     at = np.arange(0, B, 3).astype(np.int32)
     V = (rng.uniform(size=(len(at), N)) < 0.5).astype(np.uint8)
+    d_x = up(rt, x.copy())
     rk.put(d_x, at, V)
     x[at] = V
     np.testing.assert_array_equal(read(rt, d_x, (B, N), np.float32), x)
+    d_x = up(rt, x)
     sel = np.arange(1, B, 4).astype(np.int32)
     np.testing.assert_array_equal(rk.take(d_g, d_x, sel), G[sel] * x[sel])
     # run-time projection: the better of two candidates
