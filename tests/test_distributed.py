@@ -242,12 +242,11 @@ def test_cli_precompute_animation_with_workers(cluster, tmp_path, capsys):
     assert main(args + ["-o", str(tmp_path / "p.dti")]) == 0
     assert main(args + ["-o", str(tmp_path / "w.dti"), "--workers", "1"]) == 0
     assert "dask: 1 worker on" in capsys.readouterr().err
-    for name in ("explored_00000.npz", "traced_00000.npz"):
-        za = np.load(tmp_path / "p.dti" / name)
-        zb = np.load(tmp_path / "w.dti" / name)
-        for k in za:
-            assert np.array_equal(za[k], zb[k]), (name, k)
-    assert (tmp_path / "p.dti" / "coef_00000.npy").read_bytes() == \
-        (tmp_path / "w.dti" / "coef_00000.npy").read_bytes()
+    za = np.load(tmp_path / "p.dti" / "explored_00000.npz")
+    zb = np.load(tmp_path / "w.dti" / "explored_00000.npz")
+    for k in za:
+        assert np.array_equal(za[k], zb[k]), k
+    for name in ("coef_00000.npy", "labels_00000.npy"):
+        assert (tmp_path / "p.dti" / name).read_bytes() == (tmp_path / "w.dti" / name).read_bytes()
     assert main(args + ["-o", str(tmp_path / "x.dti"), "--workers", "0"]) == 2
     assert not (tmp_path / "x.dti").exists()
