@@ -11,13 +11,16 @@ steps), into a resumable ``NAME.dti`` folder.
 3. **Reconstruct**: every other row starts from an inverse-distance interpolation of its 4 nearest
    explored rows in (position, normal, frame), takes the cluster of the nearest, and is corrected
    in that cluster's subspace from a few leverage-chosen entries (:mod:`.reconstruct`); held-out
-   entries check it, and rows whose check fails are computed in full.
+   entries check it, and rows whose check fails are computed in full. Blocks of rows are done
+   on the device, from G to the run-time coefficients (:mod:`.rows_device`).
 
-For the run time, T = G V of every row is compressed again per cluster (principal subspaces of
-the explored rows' T: one LPCA subspace update with the labels fixed), so a relit frame is a
-projection of the gathers' light once per cluster and a short dot product per view sample.
-Work is done in independent blocks (one frame, a block of rows), the unit a scale-out can farm
-out; everything is seeded, so a resumed run is bit-identical.
+For the run time, T = G V of every row is compressed again per cluster: an LPCA fit on a seeded
+sample of reconstructed T rows (reconstructed first, alone: a row's result depends on nothing
+but itself), then one pass reconstructs every row and projects it on the better of its two
+nearest sample rows' clusters. A relit frame is then a projection of the gathers' light once
+per cluster and a short dot product per view sample. Work is done in independent blocks (one
+frame, a block of rows), the unit a scale-out can farm out; everything is seeded, so a resumed
+run is bit-identical.
 """
 from __future__ import annotations
 
