@@ -92,20 +92,6 @@ def test_direct_light_is_linear_in_the_lights(rt):
 
 
 def test_projection_and_shading_equal_numpy(rt, rng):
-    if rt.oclgrind:
-        # Oclgrind reports dti_shade writing values made from uninitialised projections, but only
-        # after a particular history: `PYCLRENDER_TEST_DEVICES=oclgrind pytest` over the files from
-        # test_accel_structs.py to this one reproduces it (either half of the files before this
-        # one alone does not). It is the first dti_shade launch that reports; a second launch of
-        # this very test in the same process passes, and so does this test when any earlier
-        # dti_shade launch precedes it, even one whose projections were filled from the host.
-        # Not the cause (each tried): vstore3 in dti_project (scalar stores report the same),
-        # buffers released early by Python (kept alive: the same), garbage collection (forced
-        # before the test: the same). PoCL and Oclgrind on their own agree with numpy exactly,
-        # every projection being written. Skipped on Oclgrind until the simulator's state is
-        # understood (see the session-4 closing note).
-        pytest.skip("Oclgrind reports dti_shade's first launch after a particular test history "
-                    "(reproducer in the comment above)")
     C, K, N, P = (3, 2, 40, 30) if rt.oclgrind else (12, 6, 500, 2000)
     s = ShadeInputs(labels=rng.integers(-1, C, P).astype(np.int32),
                     coef=rng.normal(size=(P, K)).astype(np.float32),

@@ -132,8 +132,7 @@ class FrameBuffers:
         slots = self.__dict__.setdefault("_slots", {})
         buf = slots.get(name)
         if buf is None or buf.size < nbytes:
-            buf = slots[name] = cl.Buffer(self.rt.ctx, cl.mem_flags.READ_WRITE,
-                                          max(int(nbytes), 4))
+            buf = slots[name] = self.rt.scratch(max(int(nbytes), 4))
         return buf
 
     def rows_g_device(self, rows: np.ndarray) -> tuple:
@@ -213,7 +212,7 @@ class FrameBuffers:
         # held until this call comes again (its launch long done by then), not released while
         # the launch may still be queued (see shade_device)
         self.__dict__.setdefault("_light_tables", {})[at] = d_l
-        d_out = out if out is not None else cl.Buffer(self.rt.ctx, mf.READ_WRITE, 12 * n)
+        d_out = out if out is not None else self.rt.scratch(12 * n)
         knl = self.rt.kernel("dti.cl", "dti_direct")
         launch(self.rt, knl, n, np.uint32(n), pts, np.int32(stride), mat, np.int32(diffuse),
                self.d_mat, d_l, np.int32(len(lights)), self.bvh.nodes, self.bvh.verts,
@@ -313,7 +312,7 @@ def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
     # every buffer made (and held) before the first launch: buffers made or released between
     # launches were seen to make Oclgrind flag fully written buffers as uninitialised
     d_basis, d_rad = buf(s.basis, np.float32), buf(s.radiance, np.float32)
-    d_proj = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * C * K1)
+    d_proj = rt.scratch(12 * C * K1)
     ind, beauty = np.zeros((P, 3), np.float32), np.zeros((P, 3), np.float32)
     d_ind = cl.Buffer(rt.ctx, mf.WRITE_ONLY, ind.nbytes)
     d_b = cl.Buffer(rt.ctx, mf.WRITE_ONLY, beauty.nbytes)

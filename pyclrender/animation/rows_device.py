@@ -60,11 +60,11 @@ class RowKernels:
         """A device buffer of at least ``nbytes`` kept between blocks (grown when too small):
         no buffer is made and released per launch, which is cheaper, and Oclgrind's
         uninitialised-value checker mistakes new buffers for uninitialised after others were
-        released (seen here: reports on the next kernel's reads of fully written buffers)."""
+        released (seen here: reports on the next kernel's reads of fully written buffers); a new
+        slot comes from Runtime.scratch, which starts it from host zeros there."""
         buf = self._slots.get(name)
         if buf is None or buf.size < nbytes:
-            buf = self._slots[name] = cl.Buffer(self.rt.ctx, cl.mem_flags.READ_WRITE,
-                                                max(int(nbytes), 4))
+            buf = self._slots[name] = self.rt.scratch(max(int(nbytes), 4))
         return buf
 
     def _in(self, name: str, a: np.ndarray, dtype) -> cl.Buffer:
