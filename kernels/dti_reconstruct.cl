@@ -14,7 +14,7 @@
  *                    which are then kept exactly too
  *   dti_rec_put      x[at[r], :] = V[r, :] (explored rows, rows that fell back to full tracing)
  *   dti_rec_take     T[r, :] = G[at[r], :] x[at[r], :] (rows the host needs: the T-model sample)
- *   dti_rec_project  per row: the better of two candidate clusters of the run-time bases
+ *   dti_rec_project  per row: the best of n_cand candidate clusters of the run-time bases
  *                    (mean + K components of T = G x): label and coefficients
  * Every work-item's result depends on its row alone: blocks and work-groups change nothing.
  */
@@ -200,7 +200,7 @@ __kernel void dti_rec_take(const uint n, const uint N, __global const int *at,
     T[gid] = G[src] * x[src];
 }
 
-__kernel void dti_rec_project(const uint n, const uint N, const uint K,
+__kernel void dti_rec_project(const uint n, const uint N, const uint K, const uint n_cand,
                               __global const float *G, __global const float *x,
                               __global const float *tbasis, __global const int *cand,
                               __global int *label_out, __global float *coef_out)
@@ -212,9 +212,11 @@ __kernel void dti_rec_project(const uint n, const uint N, const uint K,
     float best_a[DTI_REC_TKMAX], a[DTI_REC_TKMAX];
     float best_e = 0.0f;
     int best = -1;
-    for (uint t = 0; t < 2; ++t) {
-        const int c = cand[2 * b + t];
-        if (t == 1 && c == best) break;
+    for (uint t = 0; t < n_cand; ++t) {
+        const int c = cand[(size_t)n_cand * b + t];
+        bool seen = false;               /* a cluster named twice is projected once */
+        for (uint u = 0; u < t; ++u) seen = seen || cand[(size_t)n_cand * b + u] == c;
+        if (seen) continue;
         __global const float *tb = tbasis + (size_t)c * (K + 1) * N;
         /* one pass over the row per basis vector (the row stays in cache): a scalar
          * accumulator each, 4 columns at a time */

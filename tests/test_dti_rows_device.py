@@ -112,6 +112,22 @@ def test_choice_trace_fit_and_projection_equal_numpy(rt, rng):
     assert agree.mean() >= 0.99
     np.testing.assert_allclose(coef[agree], cr[agree], rtol=1e-4, atol=1e-4 * scale)
     assert ((labels == cand[:, 0]) | (labels == cand[:, 1])).all()
+    # and the best of four (repeats included), as the precompute asks for t_candidates of them
+    cand4 = rng.integers(0, Ct, (B, 4)).astype(np.int32)
+    cand4[::5, 2] = cand4[::5, 0]
+    labels4, coef4 = rk_t.project(d_g, d_x, cand4)
+    lr4, cr4 = project_numpy(T, tb, cand4)
+    agree4 = labels4 == lr4
+    assert agree4.mean() >= 0.99
+    np.testing.assert_allclose(coef4[agree4], cr4[agree4], rtol=1e-4, atol=1e-4 * scale)
+    assert (labels4[:, None] == cand4).any(axis=1).all()
+    r = T.astype(np.float64) - tb[labels4, 0]                 # no candidate fits better
+    a = np.einsum("bkn,bn->bk", tb[labels4, 1:].astype(np.float64), r)
+    err4 = np.sum(r * r, 1) - np.sum(a * a, 1)
+    for c in cand4.T:
+        rc = T.astype(np.float64) - tb[c, 0]
+        ac = np.einsum("bkn,bn->bk", tb[c, 1:].astype(np.float64), rc)
+        assert np.all(err4 <= np.sum(rc * rc, 1) - np.sum(ac * ac, 1) + 1e-3 * scale ** 2 * N)
     # Last, as they make and release buffers of their own: Oclgrind then flags later kernels'
     # reads of buffers made earlier and fully written as uninitialised (a false report of its
     # checker; re-uploading the same bytes silences it). The chosen entries' shadow rays equal

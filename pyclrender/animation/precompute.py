@@ -16,7 +16,7 @@ steps), into a resumable ``NAME.dti`` folder.
 
 For the run time, T = G V of every row is compressed again per cluster: an LPCA fit on a seeded
 sample of reconstructed T rows (reconstructed first, alone: a row's result depends on nothing
-but itself), then one pass reconstructs every row and projects it on the better of its two
+but itself), then one pass reconstructs every row and projects it on the best of its
 nearest sample rows' clusters. A relit frame is then a projection of the gathers' light once
 per cluster and a short dot product per view sample. Work is done in independent blocks (one
 frame, a block of rows), the unit a scale-out can farm out; everything is seeded, so a resumed
@@ -79,6 +79,10 @@ def derived(settings: Settings, n_explored: int) -> dict:
             "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(16, 2 * k)),
             "t_clusters": int(min(128, max(1, fit_rows // 100))), "fit_rows": fit_rows,
             "neighbours": 4, "leverage_mix": 0.5,
+            # each row's run-time cluster: the best of its nearest sample rows' clusters
+            # (cornell-animated 128x72, 1,024 gathers, 8 frames: relit error against the dense
+            # tensor 9.9 % with 2, 8.4 % with 8, 7.8 % with 16, 7.3 % with 32, for the same time)
+            "t_candidates": 32,
             # measured on reconstructed T rows: random seeds and 8 rounds fit within 1 % of
             # SortMeans++ and 15 rounds at a third of the time; brute classification was faster
             # than SortCluster's bounds at these sizes (labels are identical either way), and than
@@ -330,7 +334,7 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     t0 = _tick(stats, "sample rows", t0)
 
     # ---- run-time compression: LPCA on the sample's T rows; then the full pass: every row
-    # reconstructed and given its cluster (the better of its two nearest sample rows' clusters)
+    # reconstructed and given its cluster (the best of its nearest sample rows' clusters)
     # and coefficients
     kt, Ct = d["t_components"], d["t_clusters"]
     if not store.done("tmodel"):
@@ -497,10 +501,9 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
             out_T[where[rows[sel]]] = rk.take(d_g, d_x, sel)
         if runtime is None:
             return
-        _, cand = ttree.query(row_features(views[rows], t, ctx.diag, ctx.pixel), k=2)
+        nc = int(min(d["t_candidates"], len(t_labels)))
+        _, cand = ttree.query(row_features(views[rows], t, ctx.diag, ctx.pixel), k=nc)
         cand = t_labels[np.asarray(cand).reshape(len(rows), -1)]
-        if cand.shape[1] == 1:
-            cand = np.repeat(cand, 2, axis=1)
         labels[rows], coef[rows] = rk.project(d_g, d_x, cand)
         if keep is not None:
             keep[rows] = rk.take(d_g, d_x, np.arange(len(rows)))

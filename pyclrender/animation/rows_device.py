@@ -129,15 +129,16 @@ class RowKernels:
         return T
 
     def project(self, d_g, d_x, cand: np.ndarray) -> tuple:
-        """(labels (n,) int32, coef (n, K) float32): each row's better candidate cluster of the
-        run-time bases and its coefficients."""
+        """(labels (n,) int32, coef (n, K) float32): each row's best candidate cluster of the
+        run-time bases (``cand`` (n, n_cand)) and its coefficients."""
         n = len(cand)
         labels, coef = np.empty(n, np.int32), np.zeros((n, self.K), np.float32)
         if n == 0:
             return labels, coef
         d_l, d_c = self._slot("labels", 4 * n), self._slot("coef", coef.nbytes)
         launch(self.rt, self._k("dti_rec_project"), n, np.uint32(n), np.uint32(self.N),
-               np.uint32(self.K), d_g, d_x, self.d_tbasis, self._in("cand", cand, np.int32),
+               np.uint32(self.K), np.uint32(cand.shape[1]), d_g, d_x, self.d_tbasis,
+               self._in("cand", cand, np.int32),
                d_l, d_c)
         cl.enqueue_copy(self.rt.queue, labels, d_l)
         if coef.size:
@@ -190,10 +191,11 @@ def fit_numpy(G, vexp, nbr, nbw, lab, comps, cols, use, vals, W, s: int,
 
 
 def project_numpy(T: np.ndarray, tbasis: np.ndarray, cand: np.ndarray) -> tuple:
-    """dti_rec_project's reference (float64): (labels, coef) of the better candidate."""
+    """dti_rec_project's reference (float64): (labels, coef) of the best candidate (the first
+    of equals)."""
     T = np.asarray(T, np.float64)
     best = best_err = best_coef = None
-    for c in (cand[:, 0], cand[:, 1]):
+    for c in np.asarray(cand).T:
         tb = np.asarray(tbasis, np.float64)[c]
         r = T - tb[:, 0]
         a = np.einsum("bkn,bn->bk", tb[:, 1:], r)
