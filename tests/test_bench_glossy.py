@@ -316,6 +316,12 @@ def test_calibration_never_asks_a_method_for_more_than_its_own_limit():
     shrc = SHRC()
     assert round(shrc.samples_per_effort * shrc.max_effort) <= MAX_SEED_RAYS
     assert round(shrc.samples_per_effort * shrc.max_effort * 1.01) > MAX_SEED_RAYS
+    from pyclrender.cache.sdrc import MAX_SAMPLES_PER_PIXEL, SDRC
+    for sdrc in (SDRC(), SDRC(cells_per_effort=3.0, oversampling=8)):
+        sdrc.schedule(sdrc.max_effort)                    # accepted
+        with pytest.raises(ValueError, match="samples per pixel"):
+            sdrc.schedule(sdrc.max_effort * 1.01)
+        assert sdrc.schedule(sdrc.max_effort)[1] <= MAX_SAMPLES_PER_PIXEL
 
 
 def test_secondary_estimator_labels():

@@ -241,6 +241,13 @@ class SDRC:
             raise ValueError(f"r_min_px ({self.r_min_px}) must not exceed r_max_px "
                              f"({self.r_max_px})")
 
+    @property
+    def max_effort(self) -> float:
+        """The largest effort whose directions a pixel stay within MAX_SAMPLES_PER_PIXEL (the
+        equal-time harness never asks for more: a fast hand-over at a tiny size once calibrated
+        past it)."""
+        return (MAX_SAMPLES_PER_PIXEL // int(self.oversampling) - 0.5) / self.cells_per_effort
+
     def schedule(self, effort: float) -> tuple:
         """(M, N, K) for ``effort``: cells a lobe, directions a pixel, samples a cell."""
         e = check_effort(effort)
