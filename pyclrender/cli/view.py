@@ -50,7 +50,7 @@ def run(args) -> int:
     from ..relight.orbit import framing_camera
     from ..relight.session import RelightSession, load_data
     from ..scene.errors import SceneError
-    from ..viewer import Viewer, serve
+    from ..viewer import Viewer
     from . import UsageError
 
     if not 0 <= args.port <= 65535:
@@ -86,16 +86,7 @@ def run(args) -> int:
     rt = get_runtime(args.device)
     try:
         session = RelightSession(rt, data, camera)
-        viewer = Viewer(session, envs)
-
-        def ready(site):
-            host, port = site._server.sockets[0].getsockname()[:2]
-            print(f"pyclrender view: {Path(args.prt).name} on {rt.name}; open "
-                  f"http://{host}:{port}/ (Ctrl-C to stop)", flush=True)
-        try:
-            serve(viewer, args.host, args.port, on_ready=ready)
-        except OSError as exc:
-            raise UsageError(f"cannot listen on {args.host}:{args.port}: {exc}") from None
+        _serve(Viewer(session, envs), args, f"{Path(args.prt).name} on {rt.name}")
     finally:
         rt.close()
     return 0
@@ -106,7 +97,7 @@ def run_animation(args) -> int:
     from ..animation.lights import LightError, lights_from_args
     from ..animation.session import DTISession
     from ..animation.storage import DTIFileError
-    from ..viewer import AnimationViewer, serve
+    from ..viewer import AnimationViewer
     from . import UsageError
 
     given = [f"--{n}" for n in ("env", "width", "height", "fov", "up")
@@ -124,20 +115,27 @@ def run_animation(args) -> int:
             session = DTISession(rt, args.prt)
         except DTIFileError as exc:
             raise UsageError(str(exc)) from None
-        viewer = AnimationViewer(session, lights)
-
-        def ready(site):
-            host, port = site._server.sockets[0].getsockname()[:2]
-            print(f"pyclrender view: {Path(args.prt).name} ({len(session.frames)} frames at "
-                  f"{session.width}x{session.height}) on {rt.name}; open http://{host}:{port}/ "
-                  f"(Ctrl-C to stop)", flush=True)
-        try:
-            serve(viewer, args.host, args.port, on_ready=ready)
-        except OSError as exc:
-            raise UsageError(f"cannot listen on {args.host}:{args.port}: {exc}") from None
+        _serve(AnimationViewer(session, lights), args,
+               f"{Path(args.prt).name} ({len(session.frames)} frames at "
+               f"{session.width}x{session.height}) on {rt.name}")
     finally:
         rt.close()
     return 0
+
+
+def _serve(viewer, args, what: str) -> None:
+    """Serve ``viewer`` on --host/--port until Ctrl-C, printing its address once listening."""
+    from ..viewer import serve
+    from . import UsageError
+
+    def ready(site):
+        host, port = site._server.sockets[0].getsockname()[:2]
+        print(f"pyclrender view: {what}; open http://{host}:{port}/ (Ctrl-C to stop)",
+              flush=True)
+    try:
+        serve(viewer, args.host, args.port, on_ready=ready)
+    except OSError as exc:
+        raise UsageError(f"cannot listen on {args.host}:{args.port}: {exc}") from None
 
 
 def main(argv=None) -> int:

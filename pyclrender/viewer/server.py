@@ -18,6 +18,7 @@ ends the connection or the server.
 """
 from __future__ import annotations
 
+import abc
 import asyncio
 import io
 import json
@@ -92,7 +93,7 @@ def _asset(name: str) -> bytes:
     return resources.files("pyclrender.viewer").joinpath("static", name).read_bytes()
 
 
-class FrameServer:
+class FrameServer(abc.ABC):
     """What every viewer page shares: the closed asset routes, the WebSocket (Origin checked), a
     single worker thread that makes the frames, and a tab's changes merged while its frame is made.
     Subclasses say what a tab's state is (:meth:`new_state`, :meth:`apply`, :meth:`snapshot`),
@@ -107,21 +108,25 @@ class FrameServer:
         self.connections = 0
         self.frames = 0
 
+    @abc.abstractmethod
     def hello(self) -> dict:
-        raise NotImplementedError
+        """See the class docstring."""
 
+    @abc.abstractmethod
     def new_state(self):
-        raise NotImplementedError
+        """See the class docstring."""
 
+    @abc.abstractmethod
     def apply(self, state, data) -> None:
         """Apply a client message to ``state`` or raise BadMessage (changing nothing)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def snapshot(self, state):
-        raise NotImplementedError
+        """See the class docstring."""
 
+    @abc.abstractmethod
     def render(self, state) -> tuple:
-        raise NotImplementedError
+        """See the class docstring."""
 
     def routes(self, app: web.Application) -> None:
         """Extra routes of a subclass."""
