@@ -16,7 +16,7 @@ steps), into a resumable ``NAME.dti`` folder.
 
 For the run time, T = G V of every row is compressed again per cluster: an LPCA fit on a seeded
 sample of reconstructed T rows (reconstructed first, alone: a row's result depends on nothing
-but itself), then one pass reconstructs every row and projects it on the best of its
+but itself), classified in a sketch of their span (:mod:`.runtime_fit`), then one pass reconstructs every row and projects it on the best of its
 nearest sample rows' clusters. A relit frame is then a projection of the gathers' light once
 per cluster and a short dot product per view sample. Work is done in independent blocks (one
 frame, a block of rows), the unit a scale-out can farm out; everything is seeded, so a resumed
@@ -37,6 +37,7 @@ from ..device import Runtime
 from .entries import FrameBuffers, row_colour
 from .reconstruct import leverage
 from .rows_device import RowKernels, read
+from .runtime_fit import fit_runtime_bases
 from .samples import (GATHER_SAMPLER, Gathers, _spread_bits, gather_frame, gather_samples,
                       view_samples)
 from .storage import DTIStore, check_space
@@ -74,10 +75,15 @@ def derived(settings: Settings, n_explored: int) -> dict:
     k = int(min(8, max(2, settings.gathers // 16)))
     clusters = int(min(64, max(1, n_explored // (8 * (k + 1)))))
     n_rows = settings.width * settings.height * len(settings.frames)
-    fit_rows = int(min(n_rows, 12000))
+    # the run-time model: more rows a cluster beat more clusters until the sample is large
+    # (cornell-animated 128 x 72, 1,024 gathers, 8 frames, relit error against the dense tensor:
+    # 12,000 rows x 120 clusters 7.3 %; 48,000 x 120 4.6 %; 48,000 x 240 3.7 %; the
+    # reconstructed rows alone 3.4 %): see runtime_fit
+    fit_rows = int(min(n_rows, 48000))
     return {"v_components": k, "clusters": clusters, "entries_per_row": 3 * k,
             "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(16, 2 * k)),
-            "t_clusters": int(min(128, max(1, fit_rows // 100))), "fit_rows": fit_rows,
+            "t_clusters": int(min(240, max(1, fit_rows // 100))), "fit_rows": fit_rows,
+            "t_sketch": 256, "t_iterations": 4,
             "neighbours": 4, "leverage_mix": 0.5,
             # each row's run-time cluster: the best of its nearest sample rows' clusters
             # (cornell-animated 128x72, 1,024 gathers, 8 frames: relit error against the dense
@@ -160,7 +166,7 @@ def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clust
     """(disk, memory) bytes the precompute will need, roughly."""
     P, N, F = settings.width * settings.height, settings.gathers, len(settings.frames)
     per_frame = P * (52 + 4 + 4 * t_components + 12) + (P * N * 4 if settings.keep_rows else 0)
-    sample = min(P * F, 12000) * N * 4                 # the run-time model's fitting rows
+    sample = min(P * F, 48000) * N * 4                 # the run-time model's fitting rows
     disk = F * per_frame + n_explored * (N // 8 + 8) + clusters * (t_components + 10) * N * 4 \
         + sample
     memory = n_explored * N * 9 + 4 * BLOCK_ENTRIES * 4 + 3 * sample
@@ -340,16 +346,12 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     if not store.done("tmodel"):
         X = np.concatenate([store.load(f"sample_{t:05d}.npy") for t in uframes])
         feats = [row_features(views[t][sample[t]], t, diag, pixel) for t in uframes]
-        X = X.astype(np.float64)
-        model = LPCA(n_clusters=min(Ct, len(X)), n_components=min(kt, N - 1),
-                     max_iter=d["lpca_iterations"], init=d["lpca_init"],
-                     classify=d["lpca_classify"], device=rt, random_state=settings.seed).fit(X)
-        store.save("tbasis.npy", np.concatenate([model.means_[:, None], model.components_],
-                                                axis=1).astype(np.float32))
+        tbasis, t_lab, info = fit_runtime_bases(X, Ct, kt, iterations=d["t_iterations"],
+                                                sketch_dim=d["t_sketch"], seed=settings.seed)
+        store.save("tbasis.npy", tbasis)
         store.save_npz("tmodel.npz", features=np.concatenate(feats).astype(np.float32),
-                       labels=model.labels_.astype(np.int32))
-        store.mark("tmodel", {"lpca_iterations": int(model.n_iter_),
-                              "objective": model.objective_["phi_var"], "rows": len(X)})
+                       labels=t_lab)
+        store.mark("tmodel", info)
         say("run-time subspaces", 1.0)
         del X
         for t in uframes:                # fitted: the sample rows are not needed again
