@@ -2,10 +2,16 @@
  *
  * An entry T[i, j] of one frame carries light leaving gather j (diffuse) to the eye through view
  * sample i, in one bounce:  T = G V  with the exact, cheap geometric factor
- *     G = s_i(w_ij) max(0, cos_i) max(0, cos_j) / max(r^2, r2_min) A_j
+ *     G = s_i(w_ij) max(0, cos_i) max(0, cos_j) A_j / r^2               (r^2 >= near_field A_j)
+ *     G = s_i(w_ij) pi F(x_i -> the square of area A_j centred at y_j)   (r^2 <  near_field A_j)
  * (s_i = the mean over rgb of the view sample's BRDF from w_ij to the eye; its colour is a
  * per-row factor the host applies) and the visibility V in {0, 1} that costs a shadow ray, traced
- * by bvh_any_hit. The numpy references are in pyclrender/animation/entries.py.
+ * by bvh_any_hit. Near a gather, the point formula is replaced by the exact form factor of the
+ * patch the gather stands for (bounded by pi, no clamp to tune): at contacts and corners most of
+ * the one-bounce light comes from within one gather spacing, which the point formula with a
+ * clamped 1/r^2 lost (dense tensor against the path tracer on cornell-animated, 64 x 36,
+ * 4,096 gathers: 13.6 % -> 9.7 % relative RMSE). The numpy references are in
+ * pyclrender/animation/entries.py.
  *
  * View samples: 12 floats each (position, shading normal, geometric normal, direction to the
  * eye), material index (-1: the pixel saw nothing). Gathers: 8 floats each (position, winding
@@ -27,10 +33,43 @@ inline float3 dti_offset(float3 p, float3 ng, float3 d, float eps)
     return p + (dot(d, ng) >= 0.0f ? scale : -scale) * ng;
 }
 
-/* G of view sample i and gather j; fills the shadow ray (origin, unit direction, tmax). */
+/* pi x the form factor from the point x (unit normal n) to the square of area a centred at y in
+ * the plane of the unit normal nj (edges along frame_from_normal(nj)), clipped to the half-space
+ * n . (p - x) >= 0: Lambert's contour formula, (1/2) |sum over edges of angle_e n . unit normal_e|.
+ * Clipping a convex quad by one plane leaves at most 5 vertices (8 slots for rounding). */
+inline float dti_patch(float3 x, float3 n, float3 y, float3 nj, float a)
+{
+    const frame_t f = frame_from_normal(nj);
+    const float h = 0.5f * sqrt(a);
+    const float3 t = h * f.t, b = h * f.b, c = y - x;
+    float3 p[4];
+    p[0] = c - t - b; p[1] = c + t - b; p[2] = c + t + b; p[3] = c - t + b;
+    float3 q[8];
+    int m = 0;
+    for (int k = 0; k < 4; ++k) {
+        const float3 a0 = p[k], a1 = p[(k + 1) & 3];
+        const float d0 = dot(a0, n), d1 = dot(a1, n);
+        if (d0 >= 0.0f) q[m++] = a0;
+        if ((d0 >= 0.0f) != (d1 >= 0.0f)) q[m++] = a0 + (d0 / (d0 - d1)) * (a1 - a0);
+    }
+    float sum = 0.0f;
+    for (int k = 0; k < m; ++k) {
+        const float3 u0 = q[k], u1 = q[k + 1 < m ? k + 1 : 0];
+        const float l0 = length(u0), l1 = length(u1);
+        if (!(l0 > 0.0f) || !(l1 > 0.0f)) continue;
+        const float3 u = u0 / l0, v = u1 / l1;
+        const float3 e = cross(u, v);
+        const float el = length(e);
+        if (el > 0.0f) sum += atan2(el, dot(u, v)) * dot(e, n) / el;
+    }
+    return 0.5f * fabs(sum);
+}
+
+/* G of view sample i and gather j; fills the shadow ray (origin, unit direction, tmax).
+ * near_field: pairs with r^2 < near_field A_j take the gather's patch form factor (dti_patch). */
 inline float dti_geometry(__global const float *view, __global const int *vmat,
                           __global const float *gath, __global const Material *materials,
-                          const int i, const int j, const float r2_min, const float eps,
+                          const int i, const int j, const float near_field, const float eps,
                           float3 *o, float3 *d, float *tmax)
 {
     const int m = vmat[i];
@@ -54,7 +93,8 @@ inline float dti_geometry(__global const float *view, __global const int *vmat,
     *d = w;
     const float scale_j = eps * (1.0f + fmax(fabs(y.x), fmax(fabs(y.y), fabs(y.z))));
     *tmax = length(y - *o) * (1.0f - 1e-4f) - scale_j;
-    return s * ci * cj / fmax(r2, r2_min) * g[6];
+    const float a = g[6];
+    return s * (r2 < near_field * a ? dti_patch(x, ns, y, nj, a) : ci * cj * a / r2);
 }
 
 /* Full rows: entry (b, j) of rows[b] for every gather j; v[] only when trace != 0. */
@@ -62,7 +102,7 @@ __kernel void dti_rows(const uint n_rows, const uint n_gathers, __global const i
                        __global const float *view, __global const int *vmat,
                        __global const float *gath, __global const Material *materials,
                        __global const bvh_node_t *nodes, __global const float *tri_verts,
-                       const float r2_min, const float eps, const int trace,
+                       const float near_field, const float eps, const int trace,
                        __global float *g_out, __global uchar *v_out)
 {
     const size_t gid = get_global_id(0);
@@ -70,7 +110,7 @@ __kernel void dti_rows(const uint n_rows, const uint n_gathers, __global const i
     const int b = (int)(gid / n_gathers), j = (int)(gid % n_gathers);
     float3 o, d;
     float tmax;
-    const float g = dti_geometry(view, vmat, gath, materials, rows[b], j, r2_min, eps,
+    const float g = dti_geometry(view, vmat, gath, materials, rows[b], j, near_field, eps,
                                  &o, &d, &tmax);
     g_out[gid] = g;
     if (trace)
@@ -83,14 +123,14 @@ __kernel void dti_pairs(const uint n, __global const int *rows, __global const i
                         __global const float *view, __global const int *vmat,
                         __global const float *gath, __global const Material *materials,
                         __global const bvh_node_t *nodes, __global const float *tri_verts,
-                        const float r2_min, const float eps,
+                        const float near_field, const float eps,
                         __global float *g_out, __global uchar *v_out)
 {
     const uint k = get_global_id(0);
     if (k >= n) return;
     float3 o, d;
     float tmax;
-    const float g = dti_geometry(view, vmat, gath, materials, rows[k], cols[k], r2_min, eps,
+    const float g = dti_geometry(view, vmat, gath, materials, rows[k], cols[k], near_field, eps,
                                  &o, &d, &tmax);
     g_out[k] = g;
     v_out[k] = (g > 0.0f && tmax > 0.0f) ? (uchar)!bvh_any_hit(nodes, tri_verts, o, d, 0.0f, tmax)
@@ -104,7 +144,7 @@ __kernel void dti_chosen(const uint n_rows, const uint S, __global const int *ro
                          __global const float *view, __global const int *vmat,
                          __global const float *gath, __global const Material *materials,
                          __global const bvh_node_t *nodes, __global const float *tri_verts,
-                         const float r2_min, const float eps, __global uchar *v_out)
+                         const float near_field, const float eps, __global uchar *v_out)
 {
     const size_t gid = get_global_id(0);
     if (gid >= (size_t)n_rows * S) return;
@@ -113,7 +153,7 @@ __kernel void dti_chosen(const uint n_rows, const uint S, __global const int *ro
         float3 o, d;
         float tmax;
         const float g = dti_geometry(view, vmat, gath, materials, rows[gid / S], cols[gid],
-                                     r2_min, eps, &o, &d, &tmax);
+                                     near_field, eps, &o, &d, &tmax);
         v = (g > 0.0f && tmax > 0.0f) ? (uchar)!bvh_any_hit(nodes, tri_verts, o, d, 0.0f, tmax)
                                       : (uchar)0;
     }

@@ -35,7 +35,7 @@ def test_entries_equal_numpy_geometry_and_brute_force_and_embree_visibility(rt):
     rows = np.repeat(np.arange(fb.n_views), n)
     cols = np.tile(np.arange(n), fb.n_views)
     want = geometry_numpy(f.material_records(), fb.vflat, fb.vmat, fb.gflat, rows, cols,
-                          fb.r2_min)
+                          fb.near_field)
     live = want > 0
     assert 0.2 < live.mean() < 0.9
     np.testing.assert_allclose(G.ravel(), want, rtol=2e-4, atol=1e-6 * want.max())

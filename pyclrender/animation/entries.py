@@ -63,18 +63,20 @@ def row_colour(materials, views: np.ndarray) -> np.ndarray:
     return c[views["material"]].astype(np.float32)   # material -1 takes the zero row
 
 
-def default_r2_min(gathers: dict) -> float:
-    """The 1/r^2 clamp: r^2 >= the mean area a gather stands for (its spacing squared)."""
-    return float(np.mean(gathers["weight"]))
+# Pairs closer than sqrt(NEAR_FIELD A_j) (4 gather spacings) take the exact form factor of the
+# gather's patch instead of the point formula (kernels/dti.cl, dti_patch): the two differ by
+# about 2 % at the switch and the point formula's error falls as A_j / r^2 beyond it.
+NEAR_FIELD = 16.0
 
 
 class FrameBuffers:
     """One frame on the device: BVH, view samples, gathers, material table."""
 
     def __init__(self, rt: Runtime, frame_scene, views: np.ndarray, gathers: dict,
-                 r2_min: Optional[float] = None, bvh=None):
+                 near_field: float = NEAR_FIELD, bvh=None):
         """``bvh``: the frame's host BVH (:func:`pyclrender.accel.bvh.build_bvh`) if already
-        built (a pass over the frames again), else built here."""
+        built (a pass over the frames again), else built here. ``near_field``: pairs with
+        r^2 < near_field A_j take the gather's patch form factor (see kernels/dti.cl)."""
         mf = cl.mem_flags
         ro = mf.READ_ONLY | mf.COPY_HOST_PTR
         self.rt = rt
@@ -95,7 +97,7 @@ class FrameBuffers:
                            else np.ascontiguousarray(gathers["material"], np.int32))
         self.d_gmat = (None if self.gather_mat is None else
                        cl.Buffer(rt.ctx, ro, hostbuf=self.gather_mat))
-        self.r2_min = float(default_r2_min(gathers) if r2_min is None else r2_min)
+        self.near_field = float(near_field)
 
     def _batch(self, per_item: int) -> int:
         limit = int(self.rt.device.max_mem_alloc_size) // 4 // max(per_item, 1)
@@ -121,7 +123,7 @@ class FrameBuffers:
             d_v = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, max(m, 4))
             launch(self.rt, knl, m, np.uint32(len(part)), np.uint32(N), d_rows, self.d_view,
                    self.d_vmat, self.d_gath, self.d_mat, self.bvh.nodes, self.bvh.verts,
-                   np.float32(self.r2_min), np.float32(RAY_EPS), np.int32(trace), d_g, d_v)
+                   np.float32(self.near_field), np.float32(RAY_EPS), np.int32(trace), d_g, d_v)
             cl.enqueue_copy(q, G[s:s + len(part)], d_g)
             if trace:
                 cl.enqueue_copy(q, V[s:s + len(part)], d_v)
@@ -145,7 +147,7 @@ class FrameBuffers:
             cl.enqueue_copy(self.rt.queue, d_rows, rows)
         launch(self.rt, self.rt.kernel("dti.cl", "dti_rows"), n * N, np.uint32(n), np.uint32(N),
                d_rows, self.d_view, self.d_vmat, self.d_gath, self.d_mat, self.bvh.nodes,
-               self.bvh.verts, np.float32(self.r2_min), np.float32(RAY_EPS), np.int32(0), d_g,
+               self.bvh.verts, np.float32(self.near_field), np.float32(RAY_EPS), np.int32(0), d_g,
                self._slot("no_v", 4))                         # v_out: not written (trace 0)
         return d_rows, d_g
 
@@ -155,7 +157,7 @@ class FrameBuffers:
         d_v = self._slot("chosen", n * S)
         launch(self.rt, self.rt.kernel("dti.cl", "dti_chosen"), n * S, np.uint32(n),
                np.uint32(S), d_rows, d_cols, d_use, self.d_view, self.d_vmat, self.d_gath,
-               self.d_mat, self.bvh.nodes, self.bvh.verts, np.float32(self.r2_min),
+               self.d_mat, self.bvh.nodes, self.bvh.verts, np.float32(self.near_field),
                np.float32(RAY_EPS), d_v)
         return d_v
 
@@ -181,7 +183,7 @@ class FrameBuffers:
             d_v = cl.Buffer(self.rt.ctx, mf.WRITE_ONLY, max(m, 4))
             launch(self.rt, knl, m, np.uint32(m), d_r, d_c, self.d_view, self.d_vmat,
                    self.d_gath, self.d_mat, self.bvh.nodes, self.bvh.verts,
-                   np.float32(self.r2_min), np.float32(RAY_EPS), d_g, d_v)
+                   np.float32(self.near_field), np.float32(RAY_EPS), d_g, d_v)
             cl.enqueue_copy(q, G[sl], d_g)
             cl.enqueue_copy(q, V[sl], d_v)
         return G, V
@@ -235,7 +237,45 @@ def _rays(vflat, gflat, rows, cols, eps=RAY_EPS):
     return o, w, tmax
 
 
-def geometry_numpy(materials_table, vflat, vmat, gflat, rows, cols, r2_min: float) -> np.ndarray:
+def patch_numpy(x, n, y, nj, a) -> np.ndarray:
+    """pi x the form factor from points x (unit normals n) (M, 3) to the squares of area a (M,)
+    centred at y in the planes of the unit normals nj, edges along frame_numpy(nj), clipped to
+    n . (p - x) >= 0 (dti_patch's reference): Lambert's contour formula on the clipped polygon."""
+    x, n, y, nj = (np.asarray(v, np.float64) for v in (x, n, y, nj))
+    M = len(x)
+    f = frame_numpy(nj)
+    h = 0.5 * np.sqrt(np.asarray(a, np.float64))[:, None]
+    t, b, c = f[:, 0] * h, f[:, 1] * h, y - x
+    p = np.stack([c - t - b, c + t - b, c + t + b, c - t + b], axis=1)         # (M, 4, 3)
+    d = np.einsum("mkj,mj->mk", p, n)
+    # Sutherland-Hodgman against one plane, in fixed slots (vertex k, then edge k's crossing)
+    slots, valid = np.zeros((M, 8, 3)), np.zeros((M, 8), bool)
+    for k in range(4):
+        k1 = (k + 1) % 4
+        cross = (d[:, k] >= 0) != (d[:, k1] >= 0)
+        s = d[:, k] / np.where(cross, d[:, k] - d[:, k1], 1.0)
+        slots[:, 2 * k], valid[:, 2 * k] = p[:, k], d[:, k] >= 0
+        slots[:, 2 * k + 1] = p[:, k] + s[:, None] * (p[:, k1] - p[:, k])
+        valid[:, 2 * k + 1] = cross
+    order = np.argsort(~valid, axis=1, kind="stable")                   # kept slots first, in order
+    q = np.take_along_axis(slots, order[:, :, None], axis=1)
+    m = valid.sum(axis=1)
+    length = np.linalg.norm(q, axis=2)
+    u = q / np.maximum(length, 1e-300)[:, :, None]
+    total = np.zeros(M)
+    for k in range(8):
+        k1 = np.where(k + 1 < m, k + 1, 0)
+        v, l1 = u[np.arange(M), k1], length[np.arange(M), k1]
+        e = np.cross(u[:, k], v)
+        el = np.linalg.norm(e, axis=1)
+        ang = np.arctan2(el, np.einsum("ij,ij->i", u[:, k], v))
+        live = (k < m) & (length[:, k] > 0) & (l1 > 0) & (el > 0)
+        total += np.where(live, ang * np.einsum("ij,ij->i", e, n) / np.maximum(el, 1e-300), 0.0)
+    return 0.5 * np.abs(total)
+
+
+def geometry_numpy(materials_table, vflat, vmat, gflat, rows, cols,
+                   near_field: float = NEAR_FIELD) -> np.ndarray:
     """G of the pairs (rows[k], cols[k]) in float64 (dti_geometry's reference)."""
     rows, cols = np.asarray(rows), np.asarray(cols)
     x = vflat[rows, 0:3].astype(np.float64)
@@ -255,7 +295,13 @@ def geometry_numpy(materials_table, vflat, vmat, gflat, rows, cols, r2_min: floa
     wo_l = to_local_numpy(basis, wo[ok] / np.linalg.norm(wo[ok], axis=1, keepdims=True))
     fr = brdf_eval_numpy(materials_table, m[ok], wi_l / np.linalg.norm(wi_l, axis=1)[:, None],
                          wo_l / np.linalg.norm(wo_l, axis=1)[:, None]).mean(axis=1)
-    out[ok] = fr * ci[ok] * cj[ok] / np.maximum(r2[ok], r2_min) * gflat[cols[ok], 6]
+    a = gflat[cols[ok], 6].astype(np.float64)
+    geo = ci[ok] * cj[ok] * a / r2[ok]
+    near = r2[ok] < near_field * a
+    if near.any():
+        k = np.flatnonzero(ok)[near]
+        geo[near] = patch_numpy(x[k], ns[k], y[k], nj[k], a[near])
+    out[ok] = fr * geo
     return out
 
 

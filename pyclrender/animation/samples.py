@@ -18,6 +18,7 @@ from ..accel.bvh import triangle_soup
 from ..accel.device_bvh import DeviceBVH
 from ..device import Runtime
 from ..scene.camera import camera_rays
+from .entries import NEAR_FIELD
 
 # One view sample: the deep framebuffer's record. Misses have material -1 and zeros elsewhere.
 VIEW_DTYPE = np.dtype([("position", np.float32, 3), ("normal", np.float32, 3),
@@ -26,8 +27,10 @@ VIEW_DTYPE = np.dtype([("position", np.float32, 3), ("normal", np.float32, 3),
 
 
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
-# Recorded in a NAME.dti's parameters: a folder made with another sampler is not resumed.
-GATHER_SAMPLER = "fibonacci-lattice"
+# Recorded in a NAME.dti's parameters (and in bench dti's cache tags): a folder made with another
+# sampler is not resumed. It names the gathers and the near-field term their entries carry (the
+# patch form factor within NEAR_FIELD A_j, kernels/dti.cl): changing either changes the tensor.
+GATHER_SAMPLER = f"fibonacci-lattice+patch{NEAR_FIELD:g}"
 
 
 @dataclass(frozen=True)
