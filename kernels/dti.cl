@@ -2,10 +2,11 @@
  *
  * An entry T[i, j] of one frame carries light leaving gather j (diffuse) to the eye through view
  * sample i, in one bounce:  T = G V  with the exact, cheap geometric factor
- *     G = s_i(w_ij) max(0, cos_i) max(0, cos_j) A_j / r^2               (r^2 >= near_field A_j)
- *     G = s_i(w_ij) pi F(x_i -> the square of area A_j centred at y_j)   (r^2 <  near_field A_j)
- * (s_i = the mean over rgb of the view sample's BRDF from w_ij to the eye; its colour is a
- * per-row factor the host applies) and the visibility V in {0, 1} that costs a shadow ray, traced
+ *     G = s_i(w_ij) max(0, cos_i) max(0, cos_j) A_j / r^2      (r^2 >= near_field A_j)
+ *     G = s_i(w_ij) pi F(x_i -> the square of area A_j at y_j)  (r^2 <  near_field A_j)
+ * (s_i = the mean over rgb of the view sample's BRDF from w_ij to the eye, its glossy lobe
+ * widened by the gather's solid angle (dti_widen); its colour is a per-row factor the host
+ * applies) and the visibility V in {0, 1} that costs a shadow ray, traced
  * by bvh_any_hit. Near a gather, the point formula is replaced by the exact form factor of the
  * patch the gather stands for (bounded by pi, no clamp to tune): at contacts and corners most of
  * the one-bounce light comes from within one gather spacing, which the point formula with a
@@ -65,6 +66,23 @@ inline float dti_patch(float3 x, float3 n, float3 y, float3 nj, float a)
     return 0.5f * fabs(sum);
 }
 
+/* The receiver's glossy lobe widened by the footprint of a gather (a disk of solid angle omega
+ * from the receiver), as integrating the BRDF over the gather's patch would: a gather stands for
+ * its patch in angle as in area (dti_patch), and a glossy lobe narrower than the gather spacing
+ * otherwise sees the gathers as isolated spikes (cornell-animated, 64 x 36, 512 gathers: 38 % of
+ * the dense tensor's squared error against the path tracer was on the glossy sphere). Gaussian
+ * equivalents add variances: Phong exponent n (angle variance 1/n about the mirror direction):
+ * 1/n' = 1/n + omega / (4 pi); Ward and GGX roughness alpha (of the half vector, whose angle is
+ * half the reflected direction's): alpha'^2 = alpha^2 + omega / (8 pi). As omega -> 0 (more
+ * gathers) the lobe is the BRDF's own. */
+inline void dti_widen(Material *m, float omega)
+{
+    if (m->lobe == LOBE_PHONG && m->exponent > 0.0f)
+        m->exponent = 1.0f / (1.0f / m->exponent + omega * (0.25f * BRDF_INV_PI));
+    else if (m->lobe == LOBE_WARD || m->lobe == LOBE_GGX)
+        m->alpha = sqrt(m->alpha * m->alpha + omega * (0.125f * BRDF_INV_PI));
+}
+
 /* G of view sample i and gather j; fills the shadow ray (origin, unit direction, tmax).
  * near_field: pairs with r^2 < near_field A_j take the gather's patch form factor (dti_patch). */
 inline float dti_geometry(__global const float *view, __global const int *vmat,
@@ -85,15 +103,16 @@ inline float dti_geometry(__global const float *view, __global const int *vmat,
     w /= r;
     const float ci = dot(ns, w), cj = -dot(nj, w);
     if (ci <= 0.0f || cj <= 0.0f || dot(ng, w) <= 0.0f) return 0.0f;
+    const float a = g[6];
     const frame_t f = frame_from_normal(ns);
-    const float3 fr = brdf_eval_global(materials, (uint)m, frame_to_local(f, w),
-                                       frame_to_local(f, wo));
+    Material mat = materials[m];
+    dti_widen(&mat, fmin(a * cj / r2, 2.0f * M_PI_F));
+    const float3 fr = brdf_eval(&mat, frame_to_local(f, w), frame_to_local(f, wo));
     const float s = (fr.x + fr.y + fr.z) * (1.0f / 3.0f);
     *o = dti_offset(x, ng, w, eps);
     *d = w;
     const float scale_j = eps * (1.0f + fmax(fabs(y.x), fmax(fabs(y.y), fabs(y.z))));
     *tmax = length(y - *o) * (1.0f - 1e-4f) - scale_j;
-    const float a = g[6];
     return s * (r2 < near_field * a ? dti_patch(x, ns, y, nj, a) : ci * cj * a / r2);
 }
 

@@ -80,3 +80,32 @@ def test_kernel_patch_term_equals_numpy_when_every_pair_is_near(rt):
     # the default threshold leaves the patch term to a real share of these (coarse) pairs
     r2 = np.sum((fb.vflat[rows, :3] - fb.gflat[cols, :3]) ** 2, axis=1)
     assert (r2[want > 0] < NEAR_FIELD * fb.gflat[cols[want > 0], 6]).mean() > 0.05
+
+
+@pytest.mark.parametrize("lobe", ["phong", "ward", "ggx"])
+def test_kernel_widens_glossy_lobes_as_numpy(rt, lobe):
+    # the glossy sphere as each lobe; G's glossy rows differ from the unwidened BRDF's
+    import dataclasses
+
+    from pyclrender.scene.materials import ggx, phong, ward
+
+    w, h, n = (12, 7, 32) if rt.oclgrind else (24, 14, 96)
+    scene = load_scene("cornell-animated", width=w, height=h, sphere_subdivisions=1)
+    make = {"phong": lambda: phong("glossy-sphere", (0.45,) * 3, 40, kd=(0.3,) * 3),
+            "ward": lambda: ward("glossy-sphere", (0.45,) * 3, 0.15, kd=(0.3,) * 3),
+            "ggx": lambda: ggx("glossy-sphere", (0.45,) * 3, 0.15, kd=(0.3,) * 3)}[lobe]
+    scene = dataclasses.replace(scene, materials=[make() if m.name == "glossy-sphere" else m
+                                                  for m in scene.materials])
+    f = scene.at_frame(0)
+    fb = FrameBuffers(rt, f, view_samples(rt, f),
+                      gather_frame(f, scene, gather_samples(scene, n, seed=2)))
+    glossy = [i for i, m in enumerate(scene.materials) if m.name == "glossy-sphere"]
+    rows = np.flatnonzero(np.isin(fb.vmat, glossy)).astype(np.int32)
+    assert len(rows) >= 1
+    G, _ = fb.rows(rows, trace=False)
+    rr, cc = np.repeat(rows, n), np.tile(np.arange(n), len(rows))
+    mats = f.material_records()
+    want = geometry_numpy(mats, fb.vflat, fb.vmat, fb.gflat, rr, cc)
+    np.testing.assert_allclose(G.ravel(), want, rtol=5e-4, atol=1e-6 * want.max())
+    plain = geometry_numpy(mats, fb.vflat, fb.vmat, fb.gflat, rr, cc, widen=False)
+    assert np.abs(want - plain).max() > 0.05 * want.max()

@@ -274,8 +274,20 @@ def patch_numpy(x, n, y, nj, a) -> np.ndarray:
     return 0.5 * np.abs(total)
 
 
+def widened_numpy(table: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Material records (one a pair) with their glossy lobe widened by a gather's footprint of
+    solid angle ``omega`` (dti_widen's reference)."""
+    t = table.copy()
+    om = np.asarray(omega, np.float64)
+    ph = (t["lobe"] == 1) & (t["exponent"] > 0)
+    t["exponent"][ph] = 1.0 / (1.0 / t["exponent"][ph].astype(np.float64) + om[ph] / (4 * np.pi))
+    wg = (t["lobe"] == 2) | (t["lobe"] == 3)
+    t["alpha"][wg] = np.sqrt(t["alpha"][wg].astype(np.float64) ** 2 + om[wg] / (8 * np.pi))
+    return t
+
+
 def geometry_numpy(materials_table, vflat, vmat, gflat, rows, cols,
-                   near_field: float = NEAR_FIELD) -> np.ndarray:
+                   near_field: float = NEAR_FIELD, widen: bool = True) -> np.ndarray:
     """G of the pairs (rows[k], cols[k]) in float64 (dti_geometry's reference)."""
     rows, cols = np.asarray(rows), np.asarray(cols)
     x = vflat[rows, 0:3].astype(np.float64)
@@ -293,9 +305,13 @@ def geometry_numpy(materials_table, vflat, vmat, gflat, rows, cols,
     basis = frame_numpy(ns[ok] / np.linalg.norm(ns[ok], axis=1, keepdims=True))
     wi_l = to_local_numpy(basis, w[ok])
     wo_l = to_local_numpy(basis, wo[ok] / np.linalg.norm(wo[ok], axis=1, keepdims=True))
-    fr = brdf_eval_numpy(materials_table, m[ok], wi_l / np.linalg.norm(wi_l, axis=1)[:, None],
-                         wo_l / np.linalg.norm(wo_l, axis=1)[:, None]).mean(axis=1)
     a = gflat[cols[ok], 6].astype(np.float64)
+    table, idx = material_table_numpy(materials_table), m[ok]
+    if widen:
+        table = widened_numpy(table[idx], np.minimum(a * cj[ok] / r2[ok], 2 * np.pi))
+        idx = np.arange(len(idx))
+    fr = brdf_eval_numpy(table, idx, wi_l / np.linalg.norm(wi_l, axis=1)[:, None],
+                         wo_l / np.linalg.norm(wo_l, axis=1)[:, None]).mean(axis=1)
     geo = ci[ok] * cj[ok] * a / r2[ok]
     near = r2[ok] < near_field * a
     if near.any():
