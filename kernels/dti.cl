@@ -6,8 +6,8 @@
  *     G = s_i(w_ij) pi F(x_i -> the square of area A_j at y_j)  (r^2 <  near_field A_j)
  * (s_i = the mean over rgb of the view sample's BRDF from w_ij to the eye, its glossy lobe
  * widened by the gather's solid angle (dti_widen); its colour is a per-row factor the host
- * applies) and the visibility V in {0, 1} that costs a shadow ray, traced
- * by bvh_any_hit. Near a gather, the point formula is replaced by the exact form factor of the
+ * applies) and the visibility V in {0, 1} that costs a shadow ray, traced by bvh_any_hit.
+ * Near a gather, the point formula is replaced by the exact form factor of the
  * patch the gather stands for (bounded by pi, no clamp to tune): at contacts and corners most of
  * the one-bounce light comes from within one gather spacing, which the point formula with a
  * clamped 1/r^2 lost (dense tensor against the path tracer on cornell-animated, 64 x 36,
