@@ -12,8 +12,9 @@ the reference's own noise, subtracted as in ``bench dti``). Reported per setting
 - ``variance_part``: |a - b| / sqrt(2) over two gather seeds (relative): the discretisation's
   random part; ``bias_part`` = sqrt(relrmse^2 - variance_part^2), the part no seed averages away;
 - ``share_*``: shares of the squared error (reference noise included) on pixel classes:
-  ``edge`` (the pixel centre lies on an edge of two walls, where a gather in the adjacent wall's plane has cos_j = 0 while the path
-  tracer finds that wall at distance 0), ``contact`` (the moving objects within 3 cm of the floor),
+  ``edge`` (the pixel centre lies on an edge of two walls, where a gather in the adjacent wall's
+  plane has cos_j = 0 while the path tracer finds that wall at distance 0), ``contact`` (the
+  moving objects within 3 cm of the floor),
   ``glossy`` (glossy view samples), ``light`` (the path tracer sees the run-time area light's own
   rectangle there, which the run time does not model as geometry);
 - ``relrmse_path_clean``: the relative RMSE without the ``edge`` and ``light`` pixels (artefacts of
