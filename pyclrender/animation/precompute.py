@@ -77,11 +77,13 @@ def derived(settings: Settings, n_explored: int) -> dict:
     n_rows = settings.width * settings.height * len(settings.frames)
     # the run-time model: more rows a cluster beat more clusters until the sample is large
     # (cornell-animated 128 x 72, 1,024 gathers, 8 frames, relit error against the dense tensor:
-    # 12,000 rows x 120 clusters 7.3 %; 48,000 x 120 4.6 %; 48,000 x 240 3.7 %; the
-    # reconstructed rows alone 3.4 %): see runtime_fit
+    # 12,000 rows x 120 clusters x 16 components 7.3 %; 48,000 x 120 x 16 4.6 %; 48,000 x 240 x
+    # 16 3.7 %; 48,000 x 120 x 24 3.7 %; the reconstructed rows alone 3.4 %. 320 x 180, 4,096
+    # gathers, 4 frames, 48,000 rows: 240 x 16 5.5 %, 360 x 16 5.1 %, 240 x 24 4.5 %; 120 x 16
+    # 7.5 %): see runtime_fit
     fit_rows = int(min(n_rows, 48000))
     return {"v_components": k, "clusters": clusters, "entries_per_row": 3 * k,
-            "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(16, 2 * k)),
+            "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(24, 3 * k)),
             "t_clusters": int(min(240, max(1, fit_rows // 100))), "fit_rows": fit_rows,
             "t_sketch": 256, "t_iterations": 4,
             "neighbours": 4, "leverage_mix": 0.5,
