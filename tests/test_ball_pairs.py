@@ -109,8 +109,9 @@ def test_sdrc_with_device_placement_renders_the_same_image(rt):
     from pyclrender.scene import load_scene
     ds = DeviceScene(rt, load_scene("gloss-ladder").with_resolution(64, 32))
     g = compute_gbuffer(ds)
-    a = SDRC(handover_pixels_per_record=0, device_placement=False).estimate(ds, g, 0.5, seed=1)
-    b = SDRC(handover_pixels_per_record=0, device_placement=True).estimate(ds, g, 0.5, seed=1)
+    opts = {"handover_pixels_per_record": 0, "min_cache_cells": 0}  # cache at effort 0.5
+    a = SDRC(device_placement=False, **opts).estimate(ds, g, 0.5, seed=1)
+    b = SDRC(device_placement=True, **opts).estimate(ds, g, 0.5, seed=1)
     assert a.records == b.records > 0
     assert b.parameters["device_placement"] and not a.parameters["device_placement"]
     np.testing.assert_array_equal(a.image, b.image)

@@ -25,7 +25,7 @@ from pyclrender.scene.builder import SceneBuilder
 from pyclrender.scene.camera import Camera
 from pyclrender.scene.shapes import cube, sphere
 
-CACHE_ONLY = {"handover_pixels_per_record": 0.0}  # exercise the cache on every material
+CACHE_ONLY = {"handover_pixels_per_record": 0.0, "min_cache_cells": 0}  # the cache on every material
 
 
 def unit(v):
@@ -411,6 +411,34 @@ def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
     np.testing.assert_allclose(img[handed], mc[handed], rtol=1e-5, atol=1e-7)
 
 
+def test_below_min_cache_cells_every_glossy_pixel_is_plain_mc(rt):
+    """An effort whose lobes get fewer than min_cache_cells cells caches nothing and runs no
+    pilot: the image is MC's with uncached_mc_rays_per_effort * effort rays (same derived
+    seed), reproducible; at the threshold the cache is used again."""
+    scene = load_scene("gloss-ladder").with_resolution(32, 16)
+    ds = DeviceScene(rt, scene)
+    g = compute_gbuffer(ds)
+    m = SDRC(handover_pixels_per_record=0)  # would cache every material, were M large enough
+    effort = 0.5  # M = round(4 * 0.5) = 2 < 4
+    assert m.resolution(effort) < m.min_cache_cells
+    r = m.estimate(ds, g, effort, seed=2)
+    p = r.parameters
+    assert p["cache_off_below_min_cells"] and r.records == 0 and p["lookups"] == 0
+    assert p["traced"]["probe"] == p["traced"]["seed"] == 0  # no pilot, no records
+    assert all(x["handed_to_mc"] for x in p["materials"].values())
+    n = round(m.uncached_mc_rays_per_effort * effort)
+    assert p["mc_rays_per_point"] == p["handover"]["rays"] == n == 32
+    lobed = glossy_pixels(scene.material_records(), g)
+    assert p["handover"]["cached_pixels"] == 0 and p["handover"]["handed_pixels"] == lobed.sum()
+    mc = glossy_mc(ds, g, n, seed=derived_seed(2, 7)).image.reshape(-1, 3)
+    img = r.image.reshape(-1, 3)
+    np.testing.assert_allclose(img[lobed], mc[lobed], rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(m.estimate(ds, g, effort, seed=2).image, r.image)
+    if not rt.oclgrind:  # a cached run: slow on the simulator
+        on = SDRC(handover_pixels_per_record=0, min_cache_cells=2).estimate(ds, g, effort, seed=2)
+        assert not on.parameters["cache_off_below_min_cells"] and on.records > 0
+
+
 def test_handover_rays_give_the_run_mcs_time_at_that_many_rays():
     """n = cache_s / (c cached): then cache_s + c handed n = c (cached + handed) n, MC's time
     with n rays on every glossy pixel; clamped to [floor, HANDOVER_MAX_FACTOR floor]."""
@@ -438,6 +466,8 @@ def test_bad_effort_is_a_clear_error(effort):
                                     {"handover_pixels_per_record": -1},
                                     {"mc_rays_per_effort": 0}, {"splits": 0},
                                     {"handover_time_share": "yes"}, {"cache_time_share": 0},
+                                    {"min_cache_cells": -1}, {"min_cache_cells": 2.5},
+                                    {"uncached_mc_rays_per_effort": 0},
                                     {"light_samples": 1.5}])
 def test_bad_options_are_clear_errors(option):
     with pytest.raises(ValueError, match=list(option)[0]):

@@ -154,6 +154,20 @@ class SDRC:
         cache is given: n = t_c / (share c n_cached). Below 1 the handed-over pixels get more
         than MC gives them at equal time and the cached ones less (the cached materials'
         error is the smaller part of the total where the cache wins: a trade to measure).
+    min_cache_cells : int, default 4
+        Below this many cells a lobe (M, from the effort) nothing is cached: every glossy
+        pixel goes to MC with ``uncached_mc_rays_per_effort * effort`` rays, and not even the
+        pilot runs. A lobe of one to three cells cannot beat MC in the little time those
+        efforts leave, and the cache's fixed costs (pilot, placement, waves: 0.3-0.5 s at
+        512 px) are most of it: on gloss-ladder at 512 px (idle, relMSE x time over MC's) M = 1
+        (the 2 s budget) left the cached Phong 10 and Ward 0.3 at 2.05 and 1.54, M = 3 (4 s) at
+        0.95 and 1.74, M = 4 and 5 at 0.54 / 0.66 and 0.53 / 0.60. 0: always cache.
+    uncached_mc_rays_per_effort : float, default 64
+        MC's rays a pixel per effort when nothing is cached (above, or when the pilot and
+        placement hand every material over): 64, the old fixed hand-over, keeps the time of a
+        run about continuous across ``min_cache_cells`` on gloss-ladder at 512 px (the
+        time-shared hand-over gave 65-102 rays at efforts 0.8-1.3), which the bench's effort
+        calibration needs.
     splits : int, default 8
     light_samples : int, default 1
         The secondary estimator of the cache's traced samples (stored, fallback): the mean
@@ -186,7 +200,8 @@ class SDRC:
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
-                 cache_time_share: float = 1.0,
+                 cache_time_share: float = 1.0, min_cache_cells: int = 4,
+                 uncached_mc_rays_per_effort: float = 64.0,
                  splits: int = 8, light_samples: int = 1,
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
@@ -209,6 +224,8 @@ class SDRC:
         self.mc_rays_per_effort = mc_rays_per_effort
         self.handover_time_share = handover_time_share
         self.cache_time_share = cache_time_share
+        self.min_cache_cells = min_cache_cells
+        self.uncached_mc_rays_per_effort = uncached_mc_rays_per_effort
         self.splits = splits
         self.light_samples = light_samples
         self.device_placement = device_placement
@@ -223,7 +240,7 @@ class SDRC:
             raise ValueError("handover_pixels_per_record must be a finite number >= 0, got "
                              f"{self.handover_pixels_per_record!r}")
         for name in ("cells_per_effort", "samples_per_cell", "tolerance", "radius_scale",
-                     "mc_rays_per_effort", "cache_time_share",
+                     "mc_rays_per_effort", "cache_time_share", "uncached_mc_rays_per_effort",
                      "probe_widening", "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
         if not isinstance(self.handover_time_share, (bool, np.bool_)):
@@ -231,9 +248,10 @@ class SDRC:
                              f"{self.handover_time_share!r}")
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             check_positive(name, getattr(self, name), integer=True)
-        if not (isinstance(self.probe_rays, (int, np.integer)) and not isinstance(
-                self.probe_rays, bool) and self.probe_rays >= 0):
-            raise ValueError(f"probe_rays must be an integer >= 0, got {self.probe_rays!r}")
+        for name in ("probe_rays", "min_cache_cells"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0):
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
         check_secondary(self.splits, self.light_samples)
         for name in ("max_samples_per_record", "max_total_samples"):
             check_positive(name, getattr(self, name), integer=True, allow_none=True)
@@ -271,7 +289,10 @@ class SDRC:
         m, n, k = self.schedule(effort)
         t0 = time.perf_counter()
         run = _SDRCRun(self, dscene, gbuf, m, n, k, seed)
-        run.n_mc = max(1, int(round(self.mc_rays_per_effort * check_effort(effort))))
+        e = check_effort(effort)
+        run.n_mc = max(1, int(round(self.mc_rays_per_effort * e)))
+        run.n_uncached = max(1, int(round(self.uncached_mc_rays_per_effort * e)))
+        run.cache_off = m < self.min_cache_cells
         image = run.render()
         seconds = time.perf_counter() - t0
         return GlossyResult("sdrc", image.reshape(gbuf.height, gbuf.width, 3).astype(np.float32),
@@ -351,7 +372,10 @@ class _SDRCRun:
         if len(P) == 0:
             return image
         mat = g.material[P]
-        self.handed_materials = self._pilot(P, mat)
+        if self.cache_off:  # too few cells a lobe for the cache to pay: MC, without a pilot
+            self.handed_materials = np.bincount(mat, minlength=len(self.scene.materials)) > 0
+        else:
+            self.handed_materials = self._pilot(P, mat)
         self.cached = ~self.handed_materials[mat]
         P = self.pixels = P[self.cached]
         self.traced = self.traced[:len(P)]
@@ -438,10 +462,13 @@ class _SDRCRun:
                                          .astype(np.int32))
             t0 = time.perf_counter()
             cache_s = t0 - self.t_start
-            seed, n0 = derived_seed(self.seed, 7), self.n_mc
+            n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
+            # nothing cached (low effort, or every material handed over): plain MC, whose
+            # rays follow the effort alone, so the image is reproducible for a seed
+            seed = derived_seed(self.seed, 7)
+            n0 = self.n_mc if n_cached else self.n_uncached
             mc = glossy_mc(self.ds, masked, n0, seed=seed, max_depth=self.o.max_depth)
             first_s = time.perf_counter() - t0
-            n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
             c = first_s / (n0 * n_handed)  # MC's seconds a pixel and ray, measured here
             self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c, n_cached) \
                 if self.o.handover_time_share else n0
@@ -647,6 +674,8 @@ class _SDRCRun:
                 "handover_time_share": bool(self.o.handover_time_share),
                 "cache_time_share": self.o.cache_time_share,
                 "handover": getattr(self, "handover", {}),
+                "cache_off_below_min_cells": bool(getattr(self, "cache_off", False)),
+                "min_cache_cells": self.o.min_cache_cells,
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
                 "device_placement": self.search_rt is not None,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
