@@ -9,8 +9,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pyclrender.cache.sdrc import (HANDOVER_MAX_FACTOR, SDRC, expand_pairs, handover_rays,
-                                   rank_within)
+from pyclrender.cache.sdrc import (COST_PROBE_STRIDE, HANDOVER_MAX_FACTOR, SDRC, expand_pairs,
+                                   handover_rays, rank_within)
 from pyclrender.cache.sdrc_cells import (CellTable, cell_resolution, lookup_device,
                                          octahedral_cell)
 from pyclrender.cache.sdrc_lobe import (derived_seed, glossy_pixels, probe_directions,
@@ -394,14 +394,25 @@ def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
     n_mc, h = r.parameters["mc_rays_per_point"], r.parameters["handover"]
     floor = 16 if time_share else 64
     assert h["floor_rays"] == floor and h["rays"] == n_mc and h["cached_pixels"] > 0
+    lobed = glossy_pixels(scene.material_records(), g)
+    handed = np.isin(g.material, [scene.material_index(n) for n, p in mats.items()
+                                  if p["handed_to_mc"]]) & lobed
+    ratio = h["cached_over_handed_path_rays"]
     if time_share:
-        assert n_mc == handover_rays(floor, h["cache_s"], h["mc_seconds_per_pixel_ray"],
+        # MC's cost on the cached pixels: the handed-over pixels' cost scaled by the ratio of
+        # rays a path, from one MC ray at every COST_PROBE_STRIDE-th cached pixel
+        cached_px = np.flatnonzero(lobed & ~handed)[::COST_PROBE_STRIDE]
+        probe = dataclasses.replace(g, material=np.where(
+            np.isin(np.arange(g.n), cached_px), g.material, -1).astype(np.int32))
+        first = dataclasses.replace(g, material=np.where(handed, g.material, -1)
+                                    .astype(np.int32))
+        want = (glossy_mc(ds, probe, 1, seed=derived_seed(1, 8)).rays / len(cached_px)) / (
+            glossy_mc(ds, first, floor, seed=derived_seed(1, 7)).rays / (floor * handed.sum()))
+        assert ratio == pytest.approx(want, rel=1e-5) and 0.25 < ratio < 4 and ratio != 1
+        assert n_mc == handover_rays(floor, h["cache_s"], h["mc_seconds_per_pixel_ray"] * ratio,
                                      h["cached_pixels"])
     else:
-        assert n_mc == floor
-    handed = np.isin(g.material, [scene.material_index(n) for n, p in mats.items()
-                                  if p["handed_to_mc"]]) & glossy_pixels(
-        scene.material_records(), g)
+        assert n_mc == floor and ratio == 1.0
     assert h["handed_pixels"] == int(handed.sum())
     assert r.parameters["traced"]["mc"] == n_mc * int(handed.sum())
     img = r.image.reshape(-1, 3)

@@ -68,6 +68,9 @@ _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant
 # The time-shared hand-over gives at most this many times its floor of rays (a cache that
 # keeps a handful of pixels would otherwise buy the rest thousands of rays with its fixed costs)
 HANDOVER_MAX_FACTOR = 16
+# every 4th cached pixel traces one MC path to measure MC's path length there (1/4 of a ray a
+# cached pixel: 0.1-0.6 % of the cache's time at 512 px)
+COST_PROBE_STRIDE = 4
 # sdrc_shade reuses the slots sdrc_request found (False: it searches every pair again; the
 # image is the same, only slower: tests compare the two)
 REUSE_REQUEST_SLOTS = True
@@ -142,7 +145,9 @@ class SDRC:
     handover_time_share : bool, default True
         Give the handed-over pixels the rays MC would give them at this run's total time: the
         cache's pixels count as costing what MC spent per pixel and ray on the handed-over
-        ones, so the cache's time t_c buys n = t_c / (c n_cached) rays a handed-over pixel
+        ones scaled by the ratio of MC's rays a path there and on the handed-over ones (one
+        MC ray at every COST_PROBE_STRIDE-th cached pixel measures it), so the cache's time
+        t_c buys n = t_c / (c n_cached) rays a handed-over pixel
         (at least the floor above, at most HANDOVER_MAX_FACTOR times it). The whole run then
         takes what MC takes with n rays on every glossy pixel: at equal time the handed-over
         materials get MC's effort, and the cache the time MC would spend on its pixels. The
@@ -460,9 +465,11 @@ class _SDRCRun:
         if handed.any():
             masked = dataclasses.replace(g, material=np.where(handed, g.material, -1)
                                          .astype(np.int32))
-            t0 = time.perf_counter()
-            cache_s = t0 - self.t_start
             n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
+            cached_rpp, probe_rays = self._cached_path_rays() \
+                if n_cached and self.o.handover_time_share else (0.0, 0)
+            t0 = time.perf_counter()
+            cache_s = t0 - self.t_start  # the path-length probe included: the cache's share
             # nothing cached (low effort, or every material handed over): plain MC, whose
             # rays follow the effort alone, so the image is reproducible for a seed
             seed = derived_seed(self.seed, 7)
@@ -470,9 +477,13 @@ class _SDRCRun:
             mc = glossy_mc(self.ds, masked, n0, seed=seed, max_depth=self.o.max_depth)
             first_s = time.perf_counter() - t0
             c = first_s / (n0 * n_handed)  # MC's seconds a pixel and ray, measured here
-            self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c, n_cached) \
-                if self.o.handover_time_share else n0
-            mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays
+            handed_rpp = mc.rays / (n0 * n_handed)  # rays a path on the handed-over pixels
+            ratio = float(np.clip(cached_rpp / handed_rpp, 0.25, 4.0)) \
+                if cached_rpp > 0 and handed_rpp > 0 else 1.0
+            # MC's cost on the cached pixels: c scaled by their paths' length in rays
+            self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c * ratio,
+                                      n_cached) if self.o.handover_time_share else n0
+            mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays + probe_rays
             if self.n_mc > n0:  # the same sample sequence, extended: rays n0 .. n_mc - 1
                 more = glossy_mc(self.ds, masked, self.n_mc - n0, seed=seed, sample0=n0,
                                  max_depth=self.o.max_depth)
@@ -482,13 +493,30 @@ class _SDRCRun:
             self.stage_s["mc"] = time.perf_counter() - t0
             self.handover = {"cache_s": round(cache_s, 4), "floor_rays": n0,
                              "first_batch_s": round(first_s, 4),
-                             "mc_seconds_per_pixel_ray": c, "handed_pixels": n_handed,
+                             "mc_seconds_per_pixel_ray": c,
+                             "cached_over_handed_path_rays": round(ratio, 6),
+                             "handed_pixels": n_handed,
                              "cached_pixels": n_cached, "rays": self.n_mc}
             image[handed] = mc_image[handed]
             self.rays += mc_rays
             self.rays_by["mc"] = mc_rays
             self.traced_by["mc"] = self.n_mc * n_handed
         return image
+
+    def _cached_path_rays(self) -> tuple:
+        """(rays a path of MC on the cached pixels, rays traced): one MC ray at every
+        COST_PROBE_STRIDE-th cached pixel. MC's paths are shorter there on gloss-ladder (2.49
+        against 2.86 rays on the handed-over pixels at 512 px; its time a pixel and ray 0.86x,
+        following the rays), so the handed-over pixels' cost alone would undervalue the cache's
+        time by about 13 % and give the handed-over pixels about 3 % too few rays a second."""
+        g = self.g
+        px = self.pixels[self.cached][::COST_PROBE_STRIDE]
+        sel = np.zeros(g.n, bool)
+        sel[px] = True
+        probe = dataclasses.replace(g, material=np.where(sel, g.material, -1).astype(np.int32))
+        r = glossy_mc(self.ds, probe, 1, seed=derived_seed(self.seed, 8),
+                      max_depth=self.o.max_depth)
+        return r.rays / max(1, len(px)), r.rays
 
     def _create(self, idx: np.ndarray) -> np.ndarray:
         """Seed records at pixels P[idx] (ids n_records...) with M of those pixels' lobe samples
