@@ -28,7 +28,8 @@ whose loop runs on the device (``kernels/sdrc.cl``).
    decides before placement, the pixels per placed record after it. The handed-over pixels
    get the rays MC would give them at the run's total time (the cache's time counts as MC's
    on the cached pixels, at MC's measured cost a pixel and ray: :func:`handover_rays`), so
-   that at equal time they are not starved by the cache's share.
+   that at equal time they are not starved by the cache's share. Below ``min_cache_cells``
+   cells a lobe (low efforts) nothing is cached: the cache cannot pay in that little time.
 
 N (directions a pixel integrates, cheap: O(1) lookups) is decoupled from M (the cache's
 directional resolution) and K (samples a cell averages); ``effort`` sets all three
