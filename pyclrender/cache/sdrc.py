@@ -28,7 +28,8 @@ whose loop runs on the device (``kernels/sdrc.cl``).
    decides before placement, the pixels per placed record after it. The handed-over pixels
    get the rays MC would give them at the run's total time (the cache's time counts as MC's
    on the cached pixels, at MC's measured cost a pixel and ray: :func:`handover_rays`), so
-   that at equal time they are not starved by the cache's share.
+   that at equal time they are not starved by the cache's share. Below ``min_cache_cells``
+   cells a lobe (low efforts) nothing is cached: the cache cannot pay in that little time.
 
 N (directions a pixel integrates, cheap: O(1) lookups) is decoupled from M (the cache's
 directional resolution) and K (samples a cell averages); ``effort`` sets all three
@@ -68,6 +69,9 @@ _LAUNCH_QUANTUM = 4096  # global sizes rounded up to it: PoCL compiles a variant
 # The time-shared hand-over gives at most this many times its floor of rays (a cache that
 # keeps a handful of pixels would otherwise buy the rest thousands of rays with its fixed costs)
 HANDOVER_MAX_FACTOR = 16
+# every 4th cached pixel traces one MC path to measure MC's path length there (1/4 of a ray a
+# cached pixel: 0.1-0.6 % of the cache's time at 512 px)
+COST_PROBE_STRIDE = 4
 # sdrc_shade reuses the slots sdrc_request found (False: it searches every pair again; the
 # image is the same, only slower: tests compare the two)
 REUSE_REQUEST_SLOTS = True
@@ -142,7 +146,9 @@ class SDRC:
     handover_time_share : bool, default True
         Give the handed-over pixels the rays MC would give them at this run's total time: the
         cache's pixels count as costing what MC spent per pixel and ray on the handed-over
-        ones, so the cache's time t_c buys n = t_c / (c n_cached) rays a handed-over pixel
+        ones scaled by the ratio of MC's rays a path there and on the handed-over ones (one
+        MC ray at every COST_PROBE_STRIDE-th cached pixel measures it), so the cache's time
+        t_c buys n = t_c / (c n_cached) rays a handed-over pixel
         (at least the floor above, at most HANDOVER_MAX_FACTOR times it). The whole run then
         takes what MC takes with n rays on every glossy pixel: at equal time the handed-over
         materials get MC's effort, and the cache the time MC would spend on its pixels. The
@@ -154,6 +160,20 @@ class SDRC:
         cache is given: n = t_c / (share c n_cached). Below 1 the handed-over pixels get more
         than MC gives them at equal time and the cached ones less (the cached materials'
         error is the smaller part of the total where the cache wins: a trade to measure).
+    min_cache_cells : int, default 4
+        Below this many cells a lobe (M, from the effort) nothing is cached: every glossy
+        pixel goes to MC with ``uncached_mc_rays_per_effort * effort`` rays, and not even the
+        pilot runs. A lobe of one to three cells cannot beat MC in the little time those
+        efforts leave, and the cache's fixed costs (pilot, placement, waves: 0.3-0.5 s at
+        512 px) are most of it: on gloss-ladder at 512 px (idle, relMSE x time over MC's) M = 1
+        (the 2 s budget) left the cached Phong 10 and Ward 0.3 at 2.05 and 1.54, M = 3 (4 s) at
+        0.95 and 1.74, M = 4 and 5 at 0.54 / 0.66 and 0.53 / 0.60. 0: always cache.
+    uncached_mc_rays_per_effort : float, default 64
+        MC's rays a pixel per effort when nothing is cached (above, or when the pilot and
+        placement hand every material over): 64, the old fixed hand-over, keeps the time of a
+        run about continuous across ``min_cache_cells`` on gloss-ladder at 512 px (the
+        time-shared hand-over gave 65-102 rays at efforts 0.8-1.3), which the bench's effort
+        calibration needs.
     splits : int, default 8
     light_samples : int, default 1
         The secondary estimator of the cache's traced samples (stored, fallback): the mean
@@ -186,7 +206,8 @@ class SDRC:
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
-                 cache_time_share: float = 1.0,
+                 cache_time_share: float = 1.0, min_cache_cells: int = 4,
+                 uncached_mc_rays_per_effort: float = 64.0,
                  splits: int = 8, light_samples: int = 1,
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
@@ -209,6 +230,8 @@ class SDRC:
         self.mc_rays_per_effort = mc_rays_per_effort
         self.handover_time_share = handover_time_share
         self.cache_time_share = cache_time_share
+        self.min_cache_cells = min_cache_cells
+        self.uncached_mc_rays_per_effort = uncached_mc_rays_per_effort
         self.splits = splits
         self.light_samples = light_samples
         self.device_placement = device_placement
@@ -223,7 +246,7 @@ class SDRC:
             raise ValueError("handover_pixels_per_record must be a finite number >= 0, got "
                              f"{self.handover_pixels_per_record!r}")
         for name in ("cells_per_effort", "samples_per_cell", "tolerance", "radius_scale",
-                     "mc_rays_per_effort", "cache_time_share",
+                     "mc_rays_per_effort", "cache_time_share", "uncached_mc_rays_per_effort",
                      "probe_widening", "r_min_px", "r_max_px", "coverage", "normal_deg"):
             check_positive(name, getattr(self, name))
         if not isinstance(self.handover_time_share, (bool, np.bool_)):
@@ -231,9 +254,10 @@ class SDRC:
                              f"{self.handover_time_share!r}")
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             check_positive(name, getattr(self, name), integer=True)
-        if not (isinstance(self.probe_rays, (int, np.integer)) and not isinstance(
-                self.probe_rays, bool) and self.probe_rays >= 0):
-            raise ValueError(f"probe_rays must be an integer >= 0, got {self.probe_rays!r}")
+        for name in ("probe_rays", "min_cache_cells"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0):
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
         check_secondary(self.splits, self.light_samples)
         for name in ("max_samples_per_record", "max_total_samples"):
             check_positive(name, getattr(self, name), integer=True, allow_none=True)
@@ -271,7 +295,10 @@ class SDRC:
         m, n, k = self.schedule(effort)
         t0 = time.perf_counter()
         run = _SDRCRun(self, dscene, gbuf, m, n, k, seed)
-        run.n_mc = max(1, int(round(self.mc_rays_per_effort * check_effort(effort))))
+        e = check_effort(effort)
+        run.n_mc = max(1, int(round(self.mc_rays_per_effort * e)))
+        run.n_uncached = max(1, int(round(self.uncached_mc_rays_per_effort * e)))
+        run.cache_off = m < self.min_cache_cells
         image = run.render()
         seconds = time.perf_counter() - t0
         return GlossyResult("sdrc", image.reshape(gbuf.height, gbuf.width, 3).astype(np.float32),
@@ -351,7 +378,10 @@ class _SDRCRun:
         if len(P) == 0:
             return image
         mat = g.material[P]
-        self.handed_materials = self._pilot(P, mat)
+        if self.cache_off:  # too few cells a lobe for the cache to pay: MC, without a pilot
+            self.handed_materials = np.bincount(mat, minlength=len(self.scene.materials)) > 0
+        else:
+            self.handed_materials = self._pilot(P, mat)
         self.cached = ~self.handed_materials[mat]
         P = self.pixels = P[self.cached]
         self.traced = self.traced[:len(P)]
@@ -436,16 +466,25 @@ class _SDRCRun:
         if handed.any():
             masked = dataclasses.replace(g, material=np.where(handed, g.material, -1)
                                          .astype(np.int32))
+            n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
+            cached_rpp, probe_rays = self._cached_path_rays() \
+                if n_cached and self.o.handover_time_share else (0.0, 0)
             t0 = time.perf_counter()
-            cache_s = t0 - self.t_start
-            seed, n0 = derived_seed(self.seed, 7), self.n_mc
+            cache_s = t0 - self.t_start  # the path-length probe included: the cache's share
+            # nothing cached (low effort, or every material handed over): plain MC, whose
+            # rays follow the effort alone, so the image is reproducible for a seed
+            seed = derived_seed(self.seed, 7)
+            n0 = self.n_mc if n_cached else self.n_uncached
             mc = glossy_mc(self.ds, masked, n0, seed=seed, max_depth=self.o.max_depth)
             first_s = time.perf_counter() - t0
-            n_handed, n_cached = int(handed.sum()), int(np.sum(self.cached))
             c = first_s / (n0 * n_handed)  # MC's seconds a pixel and ray, measured here
-            self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c, n_cached) \
-                if self.o.handover_time_share else n0
-            mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays
+            handed_rpp = mc.rays / (n0 * n_handed)  # rays a path on the handed-over pixels
+            ratio = float(np.clip(cached_rpp / handed_rpp, 0.25, 4.0)) \
+                if cached_rpp > 0 and handed_rpp > 0 else 1.0
+            # MC's cost on the cached pixels: c scaled by their paths' length in rays
+            self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c * ratio,
+                                      n_cached) if self.o.handover_time_share else n0
+            mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays + probe_rays
             if self.n_mc > n0:  # the same sample sequence, extended: rays n0 .. n_mc - 1
                 more = glossy_mc(self.ds, masked, self.n_mc - n0, seed=seed, sample0=n0,
                                  max_depth=self.o.max_depth)
@@ -455,13 +494,30 @@ class _SDRCRun:
             self.stage_s["mc"] = time.perf_counter() - t0
             self.handover = {"cache_s": round(cache_s, 4), "floor_rays": n0,
                              "first_batch_s": round(first_s, 4),
-                             "mc_seconds_per_pixel_ray": c, "handed_pixels": n_handed,
+                             "mc_seconds_per_pixel_ray": c,
+                             "cached_over_handed_path_rays": round(ratio, 6),
+                             "handed_pixels": n_handed,
                              "cached_pixels": n_cached, "rays": self.n_mc}
             image[handed] = mc_image[handed]
             self.rays += mc_rays
             self.rays_by["mc"] = mc_rays
             self.traced_by["mc"] = self.n_mc * n_handed
         return image
+
+    def _cached_path_rays(self) -> tuple:
+        """(rays a path of MC on the cached pixels, rays traced): one MC ray at every
+        COST_PROBE_STRIDE-th cached pixel. MC's paths are shorter there on gloss-ladder (2.49
+        against 2.86 rays on the handed-over pixels at 512 px; its time a pixel and ray 0.86x,
+        following the rays), so the handed-over pixels' cost alone would undervalue the cache's
+        time by about 13 % and give the handed-over pixels about 3 % too few rays a second."""
+        g = self.g
+        px = self.pixels[self.cached][::COST_PROBE_STRIDE]
+        sel = np.zeros(g.n, bool)
+        sel[px] = True
+        probe = dataclasses.replace(g, material=np.where(sel, g.material, -1).astype(np.int32))
+        r = glossy_mc(self.ds, probe, 1, seed=derived_seed(self.seed, 8),
+                      max_depth=self.o.max_depth)
+        return r.rays / max(1, len(px)), r.rays
 
     def _create(self, idx: np.ndarray) -> np.ndarray:
         """Seed records at pixels P[idx] (ids n_records...) with M of those pixels' lobe samples
@@ -647,6 +703,8 @@ class _SDRCRun:
                 "handover_time_share": bool(self.o.handover_time_share),
                 "cache_time_share": self.o.cache_time_share,
                 "handover": getattr(self, "handover", {}),
+                "cache_off_below_min_cells": bool(getattr(self, "cache_off", False)),
+                "min_cache_cells": self.o.min_cache_cells,
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
                 "device_placement": self.search_rt is not None,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
