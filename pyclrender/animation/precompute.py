@@ -72,7 +72,10 @@ class Settings:
 
 def derived(settings: Settings, n_explored: int) -> dict:
     """Subspace sizes and entry counts that follow from the quality parameter."""
-    k = int(min(8, max(2, settings.gathers // 16)))
+    # V subspaces: 12 components (36 entries a row) from 4,096 gathers on (cornell-animated
+    # 128 x 72, 4,096 gathers, 8 frames, 3.26 % of the entries traced either way: reconstructed
+    # rows 3.15 % from the dense tensor against 3.51 % with 8 components and 24 entries)
+    k = int(min(8 if settings.gathers < 4096 else 12, max(2, settings.gathers // 16)))
     clusters = int(min(64, max(1, n_explored // (8 * (k + 1)))))
     n_rows = settings.width * settings.height * len(settings.frames)
     # the run-time model: more rows a cluster beat more clusters until the sample is large
