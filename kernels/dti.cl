@@ -261,23 +261,54 @@ __kernel void dti_direct(const uint n, __global const float *pts, const int stri
                           nodes, tri_verts, eps), k, out);
 }
 
-/* Per cluster c and basis vector k (row 0: the mean): proj[c, k] = sum_j basis[c, k, j] B_j (rgb),
- * with Kahan summation over the gathers. */
-__kernel void dti_project(const uint n_clusters, const uint n_basis, const uint n_gathers,
-                          __global const float *basis, __global const float *radiance,
-                          __global float *proj)
+/* The projection of the gathers' light on every basis row (per cluster c and basis vector k,
+ * row 0 the mean): proj[c, k] = sum_j basis[c, k, j] B_j (rgb), in two launches so that a
+ * frame has (rows x chunks) short work-items, not one long serial sum a row (one work-item a
+ * row over 4,096 gathers, Kahan-summed, took ~65 ms a frame at 240 clusters x 25 rows on
+ * 2-core PoCL):
+ *   dti_project_partial  item (row, q): the plain sum over gathers [q DTI_CHUNK, (q + 1) DTI_CHUNK)
+ *   dti_project_sum      item row: the Kahan sum of its chunks' partial sums, in chunk order
+ * The result depends on neither work-group nor launch size. */
+#define DTI_CHUNK 128
+
+__kernel void dti_project_partial(const uint n_rows, const uint n_gathers,
+                                  __global const float *basis, __global const float *radiance,
+                                  __global float *partial)
 {
-    const uint gid = get_global_id(0);
-    if (gid >= n_clusters * n_basis) return;
-    __global const float *row = basis + (size_t)gid * n_gathers;
-    float3 s = (float3)(0.0f), comp = (float3)(0.0f);
-    for (uint j = 0; j < n_gathers; ++j) {
-        const float3 y = row[j] * vload3(j, radiance) - comp;
-        const float3 t = s + y;
-        comp = (t - s) - y;
-        s = t;
+    const uint n_chunks = (n_gathers + DTI_CHUNK - 1) / DTI_CHUNK;
+    const size_t gid = get_global_id(0);
+    if (gid >= (size_t)n_rows * n_chunks) return;
+    const uint r = (uint)(gid / n_chunks), q = (uint)(gid % n_chunks);
+    __global const float *row = basis + (size_t)r * n_gathers;
+    const uint j0 = q * DTI_CHUNK, j1 = min(j0 + DTI_CHUNK, n_gathers);
+    float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
+    for (uint j = j0; j < j1; ++j) {
+        const float b = row[j];
+        s0 += b * radiance[3 * j];
+        s1 += b * radiance[3 * j + 1];
+        s2 += b * radiance[3 * j + 2];
     }
-    vstore3(s, gid, proj);
+    partial[3 * gid] = s0;
+    partial[3 * gid + 1] = s1;
+    partial[3 * gid + 2] = s2;
+}
+
+__kernel void dti_project_sum(const uint n_rows, const uint n_gathers,
+                              __global const float *partial, __global float *proj)
+{
+    const uint n_chunks = (n_gathers + DTI_CHUNK - 1) / DTI_CHUNK;
+    const uint r = get_global_id(0);
+    if (r >= n_rows) return;
+    for (int ch = 0; ch < 3; ++ch) {
+        float s = 0.0f, comp = 0.0f;
+        for (uint q = 0; q < n_chunks; ++q) {
+            const float y = partial[3 * ((size_t)r * n_chunks + q) + ch] - comp;
+            const float t = s + y;
+            comp = (t - s) - y;
+            s = t;
+        }
+        proj[3 * r + ch] = s;
+    }
 }
 
 /* Per view sample: indirect = colour (rgb) x (proj[label, 0] + sum_k coef[k] proj[label, 1 + k]);

@@ -92,7 +92,7 @@ def test_direct_light_is_linear_in_the_lights(rt):
 
 
 def test_projection_and_shading_equal_numpy(rt, rng):
-    C, K, N, P = (3, 2, 40, 30) if rt.oclgrind else (12, 6, 500, 2000)
+    C, K, N, P = (3, 2, 300, 30) if rt.oclgrind else (12, 6, 500, 2000)   # N: 3 and 4 chunks
     s = ShadeInputs(labels=rng.integers(-1, C, P).astype(np.int32),
                     coef=rng.normal(size=(P, K)).astype(np.float32),
                     colour=rng.uniform(0, 2, (P, 3)).astype(np.float32),

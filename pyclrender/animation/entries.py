@@ -352,8 +352,27 @@ class ShadeInputs:
     direct: np.ndarray      # (P, 3)
 
 
+PROJECT_CHUNK = 128      # DTI_CHUNK of kernels/dti.cl
+
+
+def project_scratch_bytes(n_rows: int, n_gathers: int) -> int:
+    """Bytes of the partial sums :func:`project_device` needs for ``n_rows`` basis rows."""
+    return 12 * n_rows * (-(-n_gathers // PROJECT_CHUNK))
+
+
+def project_device(rt: Runtime, n_rows: int, n_gathers: int, d_basis, d_radiance, d_partial,
+                   d_proj) -> None:
+    """proj (n_rows, 3) = basis (n_rows, N) @ radiance (N, 3) on the device: dti_project_partial
+    then dti_project_sum (``d_partial`` of :func:`project_scratch_bytes`)."""
+    n_chunks = -(-n_gathers // PROJECT_CHUNK)
+    launch(rt, rt.kernel("dti.cl", "dti_project_partial"), n_rows * n_chunks, np.uint32(n_rows),
+           np.uint32(n_gathers), d_basis, d_radiance, d_partial)
+    launch(rt, rt.kernel("dti.cl", "dti_project_sum"), n_rows, np.uint32(n_rows),
+           np.uint32(n_gathers), d_partial, d_proj)
+
+
 def shade_numpy(s: ShadeInputs) -> tuple:
-    """(indirect, beauty) (P, 3) float64: the reference of dti_project + dti_shade."""
+    """(indirect, beauty) (P, 3) float64: the reference of the projection + dti_shade."""
     proj = np.einsum("ckj,jr->ckr", s.basis.astype(np.float64), s.radiance.astype(np.float64))
     ok = s.labels >= 0
     ind = np.zeros((len(s.labels), 3))
@@ -364,7 +383,7 @@ def shade_numpy(s: ShadeInputs) -> tuple:
 
 
 def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
-    """(indirect, beauty) (P, 3) float32 by dti_project and dti_shade (one-off buffers; the
+    """(indirect, beauty) (P, 3) float32 by project_device and dti_shade (one-off buffers; the
     run-time session keeps its buffers on the device instead)."""
     mf = cl.mem_flags
     ro = mf.READ_ONLY | mf.COPY_HOST_PTR
@@ -375,14 +394,14 @@ def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
     # launches were seen to make Oclgrind flag fully written buffers as uninitialised
     d_basis, d_rad = buf(s.basis, np.float32), buf(s.radiance, np.float32)
     d_proj = rt.scratch(12 * C * K1)
+    d_partial = rt.scratch(project_scratch_bytes(C * K1, N))
     ind, beauty = np.zeros((P, 3), np.float32), np.zeros((P, 3), np.float32)
     d_ind = cl.Buffer(rt.ctx, mf.WRITE_ONLY, ind.nbytes)
     d_b = cl.Buffer(rt.ctx, mf.WRITE_ONLY, beauty.nbytes)
     coef = s.coef if s.coef.size else np.zeros((P, 1), np.float32)
     d_lab, d_coef = buf(s.labels, np.int32), buf(coef, np.float32)
     d_col, d_dir = buf(s.colour, np.float32), buf(s.direct, np.float32)
-    launch(rt, rt.kernel("dti.cl", "dti_project"), C * K1, np.uint32(C), np.uint32(K1),
-           np.uint32(N), d_basis, d_rad, d_proj)
+    project_device(rt, C * K1, N, d_basis, d_rad, d_partial, d_proj)
     launch(rt, rt.kernel("dti.cl", "dti_shade"), P, np.uint32(P), np.uint32(K1 - 1), d_lab,
            d_coef, d_col, d_proj, d_dir, d_ind, d_b)
     cl.enqueue_copy(rt.queue, ind, d_ind)

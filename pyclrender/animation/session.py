@@ -26,7 +26,7 @@ import pyopencl as cl
 
 from ..device import Runtime
 from ..scene import load_scene
-from .entries import FrameBuffers, launch
+from .entries import FrameBuffers, launch, project_device, project_scratch_bytes
 from .samples import Gathers, gather_frame
 from .storage import DTIFileError, DTIStore
 
@@ -73,6 +73,8 @@ class DTISession:
             self.n_clusters, self.n_basis = tb.shape[0], tb.shape[1]
             self.d_basis = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=tb)
             self.d_proj = rt.scratch(12 * tb.shape[0] * tb.shape[1])
+            self.d_partial = rt.scratch(project_scratch_bytes(tb.shape[0] * tb.shape[1],
+                                                              tb.shape[2]))
         n = self.width * self.height
         self.d_grad = rt.scratch(12 * self.n_gathers)
         self.d_vdirect = rt.scratch(12 * n)
@@ -81,7 +83,8 @@ class DTISession:
         self._cache = OrderedDict()
         self.cache_frames = int(cache_frames)
         self.last_ms = {}
-        for name in ("dti_project", "dti_shade", "dti_direct", "dti_pairs"):
+        for name in ("dti_project_partial", "dti_project_sum", "dti_shade", "dti_direct",
+                     "dti_pairs"):
             rt.kernel("dti.cl", name)          # built at open, not inside the first frame's time
         self.hot_gathers, self.hot_share = int(hot_gathers), float(hot_share)
         self._hot = OrderedDict()
@@ -112,6 +115,8 @@ class DTISession:
             coef = np.zeros((len(labels), 1), np.float32)
             extra = {"d_rows": cl.Buffer(self.rt.ctx, ro, hostbuf=rows),
                      "d_proj": self.rt.scratch(12 * len(rows)),
+                     "d_partial": self.rt.scratch(project_scratch_bytes(len(rows),
+                                                                        self.n_gathers)),
                      "n_coef": 0}
             labels = np.where(labels >= 0, np.arange(len(labels)), -1).astype(np.int32)
         else:
@@ -190,18 +195,13 @@ class DTISession:
         q = self.rt.queue
         fbuf.direct_device(lights, t, "gather", self.d_grad)
         hot = None if self.dense else self._hot_columns(t, b)
-        N = np.uint32(self.n_gathers)
         if self.dense:
-            n_rows = fbuf.n_views
-            project = self.rt.kernel("dti.cl", "dti_project")
-            launch(self.rt, project, n_rows, np.uint32(n_rows), np.uint32(1), N, b["d_rows"],
-                   self.d_grad, b["d_proj"])
+            project_device(self.rt, fbuf.n_views, self.n_gathers, b["d_rows"], self.d_grad,
+                           b["d_partial"], b["d_proj"])
             proj = b["d_proj"]
         else:
-            m = self.n_clusters * self.n_basis
-            launch(self.rt, self.rt.kernel("dti.cl", "dti_project"), m,
-                   np.uint32(self.n_clusters), np.uint32(self.n_basis), N, self.d_basis,
-                   self.d_grad, self.d_proj)
+            project_device(self.rt, self.n_clusters * self.n_basis, self.n_gathers,
+                           self.d_basis, self.d_grad, self.d_partial, self.d_proj)
             proj = self.d_proj
         fbuf.direct_device(lights, t, "view", self.d_vdirect)
         n = fbuf.n_views
