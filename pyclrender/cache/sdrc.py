@@ -131,14 +131,17 @@ class SDRC:
         Interleaved pixel subsets of the directional lazy evaluation.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
-    handover_pixels_per_record : float, default 8
+    handover_pixels_per_record : float, default 4
         A material whose glossy pixels number fewer than this many per record (sharp lobes:
         radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
         gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
         gave 0.57 and 0.42 of MC's relMSE, 4.8 and 3.3 (Phong 30, Ward 0.1) 5.0 and 1.7 times.
         With split stored samples (effort 2): 4 caches Phong 30 at relMSE 0.026 against 0.049
         handed over, for 2.4x the time MC would give it; 2.5 also caches Ward 0.1 (0.052
-        against 0.068) and cost 2.2x the whole run. 8 stays.
+        against 0.068) and cost 2.2x the whole run. Since the hand-over gets MC's share of the
+        time, 4 pays (side by side, 512 px, budgets 8 and 16 s, idle: relMSE x time over MC's
+        0.87 and 0.94 with 4 against 0.97 and 1.00 with 8; Phong 30, now cached, 0.71 against
+        1.41; Ward 0.1, 3.3 pixels a record, stays handed over). Default 4.
     mc_rays_per_effort : float, default 16
         The least rays per pixel of the MC that takes the handed-over materials
         (round(this * effort)); with ``handover_time_share`` the first batch of them, whose
@@ -204,7 +207,7 @@ class SDRC:
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 8.0,
+                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 4.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
                  uncached_mc_rays_per_effort: float = 64.0,
