@@ -201,6 +201,11 @@ def test_a_changed_scene_is_refused(pocl, tmp_path):
     other = load_scene("cornell-animated", sphere_subdivisions=2)
     with pytest.raises(DTIFileError, match="changed since the precompute"):
         DTISession(pocl, st.path, scene=other)
+    # a file made with another G or gather layout (an earlier version) is refused, not mixed
+    st.meta["params"]["gather_sampler"] = "fibonacci-lattice"
+    st.flush()
+    with pytest.raises(DTIFileError, match="'fibonacci-lattice', this version uses"):
+        DTISession(pocl, st.path, scene=load_scene("cornell-animated"))
 
 
 def test_a_dragged_near_light_traces_only_the_newly_hot_columns(pocl, tmp_path):

@@ -53,6 +53,11 @@ class DTISession:
             raise DTIFileError(f"{self.store.path}: made for scene {p['scene']!r}, "
                                f"given {scene.name!r}")
         from .precompute import scene_digest
+        from .samples import GATHER_SAMPLER
+        if p.get("gather_sampler") != GATHER_SAMPLER:   # G or the gathers changed since
+            raise DTIFileError(f"{self.store.path}: made with gathers "
+                               f"{p.get('gather_sampler')!r}, this version uses "
+                               f"{GATHER_SAMPLER!r}; precompute again")
         if p.get("scene_digest") != scene_digest(scene):
             raise DTIFileError(f"{self.store.path}: the scene {p['scene']!r} changed since the "
                                f"precompute (its geometry or materials differ); precompute again")
