@@ -65,8 +65,9 @@ def fit_runtime_bases(X: np.ndarray, n_clusters: int, n_components: int, *, iter
         return tbasis.astype(np.float32), labels, info
     lifted = model.components_ @ Q.T.astype(np.float64)                  # (C, k, N)
     if block_steps == 0:
-        means = np.stack([X[labels == c].mean(axis=0) if np.any(labels == c)
-                          else np.zeros(N, np.float32) for c in range(C)])
+        sums = np.zeros((C, N))
+        np.add.at(sums, labels, X)                             # empty clusters: zero means
+        means = sums / np.maximum(np.bincount(labels, minlength=C), 1)[:, None]
         return np.concatenate([means[:, None], lifted], axis=1).astype(np.float32), labels, info
     used = np.count_nonzero(np.any(model.components_ != 0, axis=2), axis=1)
     # tol = 0: exactly block_steps steps a cluster, from its lifted subspace
