@@ -311,14 +311,39 @@ __kernel void dti_project_sum(const uint n_rows, const uint n_gathers,
     }
 }
 
-/* Per view sample: indirect = colour (rgb) x (proj[label, 0] + sum_k coef[k] proj[label, 1 + k]);
- * beauty = direct + indirect. Rows with label -1 (missed pixels) are black. */
+/* The gathers' light (N, 3) zero-padded to Nh (a power of two) in the orthonormal Haar basis
+ * (rgb interleaved, as dti_rec_residual orders the rows' coefficients), one work-item a channel:
+ * O(Nh) work in all, so a serial transform costs nothing next to the projection. work: (3, Nh). */
+__kernel void dti_haar_light(const uint N, const uint Nh, __global const float *radiance,
+                             __global float *work, __global float *haar)
+{
+    const uint ch = get_global_id(0);
+    if (ch >= 3) return;
+    __global float *w = work + (size_t)ch * Nh;
+    for (uint j = 0; j < Nh; ++j) w[j] = j < N ? radiance[3 * j + ch] : 0.0f;
+    const float h = 0.70710678118654752f;
+    for (uint len = Nh; len > 1; len >>= 1) {
+        const uint hl = len >> 1;
+        for (uint p = 0; p < hl; ++p) {
+            const float u = w[2 * p], v = w[2 * p + 1];
+            w[p] = (u + v) * h;
+            haar[3 * (hl + p) + ch] = (u - v) * h;
+        }
+    }
+    haar[ch] = w[0];
+}
+
+/* Per view sample: indirect = colour (rgb) x (proj[label, 0] + sum_k coef[k] proj[label, 1 + k]
+ * + sum_q rval[q] hlight[ridx[q]]), the last the row's sparse Haar residual (n_res coefficients;
+ * 0: none) against the light's Haar coefficients; beauty = direct + indirect. Rows with label -1
+ * (missed pixels) are black. */
 __kernel void dti_shade(const uint n, const uint n_coef, __global const int *labels,
                         __global const float *coef, __global const float *colour,
                         __global const float *proj, __global const float *direct,
+                        const uint n_res, __global const ushort *ridx,
+                        __global const float *rval, __global const float *hlight,
                         __global float *indirect, __global float *beauty)
 {
-    /* Scalar rgb (was float3 with vload3/vstore3; the same results). */
     const uint i = get_global_id(0);
     if (i >= n) return;
     const int c = labels[i];
@@ -329,6 +354,8 @@ __kernel void dti_shade(const uint n, const uint n_coef, __global const int *lab
             s = p[ch];
             for (uint k = 0; k < n_coef; ++k)
                 s += coef[(size_t)i * n_coef + k] * p[3 * (1 + k) + ch];
+            for (uint q = 0; q < n_res; ++q)
+                s += rval[(size_t)i * n_res + q] * hlight[3 * (size_t)ridx[(size_t)i * n_res + q] + ch];
             s *= colour[3 * (size_t)i + ch];
         }
         indirect[3 * (size_t)i + ch] = s;

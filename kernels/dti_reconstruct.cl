@@ -16,11 +16,15 @@
  *   dti_rec_take     T[r, :] = G[at[r], :] x[at[r], :] (rows the host needs: the T-model sample)
  *   dti_rec_project  per row: the best of n_cand candidate clusters of the run-time bases
  *                    (mean + K components of T = G x): label and coefficients
+ *   dti_rec_residual per row: what the run-time model misses, r = G x - (mean + coef . basis),
+ *                    zero-padded to Nh (a power of two), in the orthonormal Haar basis; its m
+ *                    largest coefficients by magnitude (ties: the lower index), sorted by index
  * Every work-item's result depends on its row alone: blocks and work-groups change nothing.
  */
 
 #define DTI_REC_KMAX 16     /* V-model components (host checks) */
 #define DTI_REC_TKMAX 32    /* run-time components (host checks) */
+#define DTI_REC_RMAX 128    /* residual coefficients a row (host checks) */
 
 __kernel void dti_rec_choose(const uint n, const uint N, const uint s, const uint h,
                              const float mix, __global const float *G,
@@ -248,4 +252,93 @@ __kernel void dti_rec_project(const uint n, const uint N, const uint K, const ui
     }
     label_out[b] = best;
     for (uint e = 0; e < K; ++e) coef_out[(size_t)b * K + e] = best_a[e];
+}
+
+/* The kept set as a binary heap whose root is the worst kept coefficient: a is worse than b
+ * when |a| < |b|, or |a| == |b| and a's index is the higher. */
+static bool dti_worse(const float va, const int ia, const float vb, const int ib)
+{
+    return va < vb || (va == vb && ia > ib);
+}
+
+static void dti_sift_down(float *hv, int *hi, const uint m, uint p)
+{
+    for (;;) {
+        uint w = p;
+        const uint l = 2 * p + 1, r = l + 1;
+        if (l < m && dti_worse(hv[l], hi[l], hv[w], hi[w])) w = l;
+        if (r < m && dti_worse(hv[r], hi[r], hv[w], hi[w])) w = r;
+        if (w == p) return;
+        const float tv = hv[p]; hv[p] = hv[w]; hv[w] = tv;
+        const int ti = hi[p]; hi[p] = hi[w]; hi[w] = ti;
+        p = w;
+    }
+}
+
+__kernel void dti_rec_residual(const uint n, const uint N, const uint Nh, const uint K,
+                               const uint m, __global const float *G, __global const float *x,
+                               __global const float *tbasis, __global const int *labels,
+                               __global const float *coef, __global float *work,
+                               __global float *haar, __global ushort *idx_out,
+                               __global float *val_out)
+{
+    const uint b = get_global_id(0);
+    if (b >= n) return;
+    __global const float *g = G + (size_t)b * N;
+    __global const float *xr = x + (size_t)b * N;
+    __global float *w = work + (size_t)b * Nh;
+    __global float *hh = haar + (size_t)b * Nh;
+    const int c = labels[b];
+    float a[DTI_REC_TKMAX];
+    for (uint e = 0; e < K; ++e) a[e] = coef[(size_t)b * K + e];
+    for (uint j = 0; j < N; ++j) {
+        float r = 0.0f;
+        if (c >= 0) {
+            __global const float *tb = tbasis + (size_t)c * (K + 1) * N;
+            r = g[j] * xr[j] - tb[j];
+            for (uint e = 0; e < K; ++e) r -= a[e] * tb[(size_t)(e + 1) * N + j];
+        }
+        w[j] = r;
+    }
+    for (uint j = N; j < Nh; ++j) w[j] = 0.0f;
+    /* sums in place in w (w[p] is written after w[2p], w[2p + 1] are read, and p <= 2p),
+     * details into their places in hh */
+    const float h = 0.70710678118654752f;
+    for (uint len = Nh; len > 1; len >>= 1) {
+        const uint hl = len >> 1;
+        for (uint p = 0; p < hl; ++p) {
+            const float u = w[2 * p], v = w[2 * p + 1];
+            w[p] = (u + v) * h;
+            hh[hl + p] = (u - v) * h;
+        }
+    }
+    hh[0] = w[0];
+    float hv[DTI_REC_RMAX];
+    int hi[DTI_REC_RMAX];
+    for (uint q = 0; q < m; ++q) {           /* the first m, heapified */
+        hv[q] = fabs(hh[q]);
+        hi[q] = (int)q;
+    }
+    for (int p = (int)m / 2 - 1; p >= 0; --p) dti_sift_down(hv, hi, m, (uint)p);
+    for (uint j = m; j < Nh; ++j) {          /* a later index only wins by a larger magnitude */
+        const float v = fabs(hh[j]);
+        if (v > hv[0]) {
+            hv[0] = v;
+            hi[0] = (int)j;
+            dti_sift_down(hv, hi, m, 0);
+        }
+    }
+    for (uint q = 1; q < m; ++q) {           /* by index */
+        const int t = hi[q];
+        int p = (int)q - 1;
+        while (p >= 0 && hi[p] > t) {
+            hi[p + 1] = hi[p];
+            --p;
+        }
+        hi[p + 1] = t;
+    }
+    for (uint q = 0; q < m; ++q) {
+        idx_out[(size_t)b * m + q] = (ushort)hi[q];
+        val_out[(size_t)b * m + q] = hh[hi[q]];
+    }
 }

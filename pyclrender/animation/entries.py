@@ -20,6 +20,7 @@ from ..core.launch import global_size, local_size_for
 from ..core.frame import frame_numpy, to_local_numpy
 from ..device import Runtime
 from ..integrators.device_scene import RAY_EPS
+from .haar import padded_length
 from .lights import light_table
 
 # Entries a launch computes at most (bounded below by the device's allocation limit too).
@@ -350,6 +351,8 @@ class ShadeInputs:
     basis: np.ndarray       # (C, K + 1, N): mean first
     radiance: np.ndarray    # (N, 3) gathers' outgoing radiance
     direct: np.ndarray      # (P, 3)
+    ridx: Optional[np.ndarray] = None   # (P, m) uint16: sparse Haar residual (:mod:`.haar`)
+    rval: Optional[np.ndarray] = None   # (P, m) float32
 
 
 PROJECT_CHUNK = 128      # DTI_CHUNK of kernels/dti.cl
@@ -371,14 +374,26 @@ def project_device(rt: Runtime, n_rows: int, n_gathers: int, d_basis, d_radiance
            np.uint32(n_gathers), d_partial, d_proj)
 
 
+def haar_light_device(rt: Runtime, n_gathers: int, d_radiance, d_work, d_haar) -> None:
+    """haar (Nh, 3) = the Haar coefficients of the gathers' light (N, 3) on the device
+    (dti_haar_light; ``d_work`` and ``d_haar`` of 12 Nh bytes, Nh = haar.padded_length(N))."""
+    launch(rt, rt.kernel("dti.cl", "dti_haar_light"), 3, np.uint32(n_gathers),
+           np.uint32(padded_length(n_gathers)), d_radiance, d_work, d_haar)
+
+
 def shade_numpy(s: ShadeInputs) -> tuple:
     """(indirect, beauty) (P, 3) float64: the reference of the projection + dti_shade."""
     proj = np.einsum("ckj,jr->ckr", s.basis.astype(np.float64), s.radiance.astype(np.float64))
     ok = s.labels >= 0
     ind = np.zeros((len(s.labels), 3))
     p = proj[s.labels[ok]]
-    ind[ok] = (p[:, 0] + np.einsum("ik,ikr->ir", s.coef[ok].astype(np.float64), p[:, 1:])) \
-        * s.colour[ok]
+    val = p[:, 0] + np.einsum("ik,ikr->ir", s.coef[ok].astype(np.float64), p[:, 1:])
+    if s.ridx is not None and s.ridx.shape[1]:
+        from .haar import haar_rows
+        N = s.radiance.shape[0]
+        hl = haar_rows(np.asarray(s.radiance, np.float64).T, padded_length(N)).T   # (Nh, 3)
+        val += np.einsum("im,imr->ir", s.rval[ok].astype(np.float64), hl[s.ridx[ok]])
+    ind[ok] = val * s.colour[ok]
     return ind, ind + s.direct
 
 
@@ -401,9 +416,16 @@ def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
     coef = s.coef if s.coef.size else np.zeros((P, 1), np.float32)
     d_lab, d_coef = buf(s.labels, np.int32), buf(coef, np.float32)
     d_col, d_dir = buf(s.colour, np.float32), buf(s.direct, np.float32)
+    n_res = 0 if s.ridx is None else s.ridx.shape[1]
+    ridx = s.ridx if n_res else np.zeros((P, 1), np.uint16)
+    rval = s.rval if n_res else np.zeros((P, 1), np.float32)
+    d_ridx, d_rval = buf(ridx, np.uint16), buf(rval, np.float32)
+    Nh = padded_length(N)
+    d_hwork, d_hl = rt.scratch(12 * Nh), rt.scratch(12 * Nh)
     project_device(rt, C * K1, N, d_basis, d_rad, d_partial, d_proj)
+    haar_light_device(rt, N, d_rad, d_hwork, d_hl)
     launch(rt, rt.kernel("dti.cl", "dti_shade"), P, np.uint32(P), np.uint32(K1 - 1), d_lab,
-           d_coef, d_col, d_proj, d_dir, d_ind, d_b)
+           d_coef, d_col, d_proj, d_dir, np.uint32(n_res), d_ridx, d_rval, d_hl, d_ind, d_b)
     cl.enqueue_copy(rt.queue, ind, d_ind)
     cl.enqueue_copy(rt.queue, beauty, d_b)
     return ind, beauty

@@ -35,6 +35,7 @@ from ..compression import LPCA
 from ..compression.pca import fit_subspaces
 from ..device import Runtime
 from .entries import FrameBuffers, row_colour
+from .haar import MAX_GATHERS, default_coefficients
 from .reconstruct import leverage
 from .rows_device import RowKernels, read
 from .runtime_fit import fit_runtime_bases
@@ -66,8 +67,8 @@ class Settings:
             raise ValueError(f"explore must be in (0, 1], got {self.explore}")
         if not self.target_error > 0:
             raise ValueError(f"target_error must be > 0, got {self.target_error}")
-        if self.gathers < 16:
-            raise ValueError(f"gathers must be >= 16, got {self.gathers}")
+        if not 16 <= self.gathers <= MAX_GATHERS:
+            raise ValueError(f"gathers must be in [16, {MAX_GATHERS}], got {self.gathers}")
 
 
 def derived(settings: Settings, n_explored: int) -> dict:
@@ -89,6 +90,8 @@ def derived(settings: Settings, n_explored: int) -> dict:
             "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(24, 3 * k)),
             "t_clusters": int(min(240, max(1, fit_rows // 100))), "fit_rows": fit_rows,
             "t_sketch": 256, "t_iterations": 4,
+            # what the run-time model misses, a row's largest Haar coefficients (:mod:`.haar`)
+            "t_residual": default_coefficients(settings.gathers),
             "neighbours": 4, "leverage_mix": 0.5,
             # each row's run-time cluster: the best of its nearest sample rows' clusters
             # (cornell-animated 128x72, 1,024 gathers, 8 frames: relit error against the dense
@@ -167,10 +170,12 @@ def _tick(stats: Stats, stage: str, t0: float) -> float:
     return now
 
 
-def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clusters: int) -> tuple:
+def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clusters: int,
+                   t_residual: int = 0) -> tuple:
     """(disk, memory) bytes the precompute will need, roughly."""
     P, N, F = settings.width * settings.height, settings.gathers, len(settings.frames)
-    per_frame = P * (52 + 4 + 4 * t_components + 12) + (P * N * 4 if settings.keep_rows else 0)
+    per_frame = P * (52 + 4 + 4 * t_components + 12 + 6 * t_residual) + \
+        (P * N * 4 if settings.keep_rows else 0)
     sample = min(P * F, 48000) * N * 4                 # the run-time model's fitting rows
     disk = F * per_frame + n_explored * (N // 8 + 8) + clusters * (t_components + 10) * N * 4 \
         + sample
@@ -267,7 +272,8 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     plan = {t: store.load(f"plan_{t:05d}.npy") for t in uframes}
     n_explored = int(sum(len(p) for p in plan.values()))
     d = derived(settings, n_explored)
-    disk, memory = estimate_bytes(settings, n_explored, d["t_components"], d["clusters"])
+    disk, memory = estimate_bytes(settings, n_explored, d["t_components"], d["clusters"],
+                                  d["t_residual"])
     check_space(store.path, disk, memory)
     store.meta["derived"] = d
     store.flush()
@@ -499,6 +505,8 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
         ttree, t_labels = runtime
         labels = np.full(P, -1, np.int32)
         coef = np.zeros((P, rk.K), np.float32)
+        n_res = int(d["t_residual"])
+        ridx, rval = np.zeros((P, n_res), np.uint16), np.zeros((P, n_res), np.float32)
         keep = np.zeros((P, N), np.float32) if settings.keep_rows else None
     block = max(64, BLOCK_ENTRIES // N)
 
@@ -512,6 +520,8 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
         _, cand = ttree.query(row_features(views[rows], t, ctx.diag, ctx.pixel), k=nc)
         cand = t_labels[np.asarray(cand).reshape(len(rows), -1)]
         labels[rows], coef[rows] = rk.project(d_g, d_x, cand)
+        if n_res:
+            ridx[rows], rval[rows] = rk.residual(d_g, d_x, labels[rows], coef[rows], n_res)
         if keep is not None:
             keep[rows] = rk.take(d_g, d_x, np.arange(len(rows)))
 
@@ -549,6 +559,8 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
             "fallback": fallback, "rays": rays, "dense_rays": dense_rays}
     if runtime is not None:
         store.save(f"coef_{t:05d}.npy", coef)
+        store.save(f"ridx_{t:05d}.npy", ridx)
+        store.save(f"rval_{t:05d}.npy", rval)
         if keep is not None:
             store.save(f"rows_{t:05d}.npy", keep)
         store.save(f"labels_{t:05d}.npy", labels)

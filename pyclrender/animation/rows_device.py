@@ -18,6 +18,7 @@ import pyopencl as cl
 
 from ..device import Runtime
 from .entries import launch
+from .haar import RMAX, padded_length
 from .reconstruct import fit_rows, heldout_error, sampling_probability, systematic
 
 KMAX, TKMAX = 16, 32          # DTI_REC_KMAX, DTI_REC_TKMAX of the kernels
@@ -144,6 +145,26 @@ class RowKernels:
         if coef.size:
             cl.enqueue_copy(self.rt.queue, coef, d_c)
         return labels, coef
+
+    def residual(self, d_g, d_x, labels: np.ndarray, coef: np.ndarray, m: int) -> tuple:
+        """(idx (n, m) uint16, val (n, m) float32): the m largest Haar coefficients of each row's
+        residual T - (mean + coef . components) of its run-time cluster (:mod:`.haar`)."""
+        n = len(labels)
+        Nh = padded_length(self.N)
+        if m > min(RMAX, Nh):
+            raise ValueError(f"t_residual {m} > {min(RMAX, Nh)}, the kernel's limit here")
+        idx, val = np.zeros((n, m), np.uint16), np.zeros((n, m), np.float32)
+        if n == 0 or m == 0:
+            return idx, val
+        d_i, d_v = self._slot("ridx", idx.nbytes), self._slot("rval", val.nbytes)
+        coef = coef if coef.size else np.zeros((n, 1), np.float32)
+        launch(self.rt, self._k("dti_rec_residual"), n, np.uint32(n), np.uint32(self.N),
+               np.uint32(Nh), np.uint32(self.K), np.uint32(m), d_g, d_x, self.d_tbasis,
+               self._in("rlab", labels, np.int32), self._in("rcoef", coef, np.float32),
+               self._slot("rwork", 4 * n * Nh), self._slot("rhaar", 4 * n * Nh), d_i, d_v)
+        cl.enqueue_copy(self.rt.queue, idx, d_i)
+        cl.enqueue_copy(self.rt.queue, val, d_v)
+        return idx, val
 
 
 def read(rt: Runtime, d, shape, dtype) -> np.ndarray:

@@ -26,7 +26,9 @@ import pyopencl as cl
 
 from ..device import Runtime
 from ..scene import load_scene
-from .entries import FrameBuffers, launch, project_device, project_scratch_bytes
+from .entries import (FrameBuffers, haar_light_device, launch, project_device,
+                      project_scratch_bytes)
+from .haar import basis_at, padded_length
 from .samples import Gathers, gather_frame
 from .storage import DTIFileError, DTIStore
 
@@ -81,6 +83,11 @@ class DTISession:
             self.d_partial = rt.scratch(project_scratch_bytes(tb.shape[0] * tb.shape[1],
                                                               tb.shape[2]))
         n = self.width * self.height
+        # the sparse Haar residual of the run-time model (format version 2; none in 1)
+        self.n_res = 0 if dense else int(self.store.meta.get("derived", {}).get("t_residual", 0))
+        self.n_haar = padded_length(self.n_gathers)
+        self.d_hwork = rt.scratch(12 * self.n_haar)
+        self.d_hlight = rt.scratch(12 * self.n_haar)
         self.d_grad = rt.scratch(12 * self.n_gathers)
         self.d_vdirect = rt.scratch(12 * n)
         self.d_ind = rt.scratch(12 * n)
@@ -89,7 +96,7 @@ class DTISession:
         self.cache_frames = int(cache_frames)
         self.last_ms = {}
         for name in ("dti_project_partial", "dti_project_sum", "dti_shade", "dti_direct",
-                     "dti_pairs"):
+                     "dti_pairs", "dti_haar_light"):
             rt.kernel("dti.cl", name)          # built at open, not inside the first frame's time
         self.hot_gathers, self.hot_share = int(hot_gathers), float(hot_share)
         self._hot = OrderedDict()
@@ -129,6 +136,18 @@ class DTISession:
             extra = {"n_coef": coef.shape[1]}
             if coef.shape[1] == 0:
                 coef = np.zeros((len(labels), 1), np.float32)
+        if self.n_res:
+            ridx = np.ascontiguousarray(self.store.load(f"ridx_{t:05d}.npy"), np.uint16)
+            rval = np.ascontiguousarray(self.store.load(f"rval_{t:05d}.npy"), np.float32)
+            if ridx.shape != (len(labels), self.n_res) or rval.shape != ridx.shape:
+                raise DTIFileError(f"{self.store.path}: ridx_{t:05d}.npy / rval_{t:05d}.npy have "
+                                   f"shapes {ridx.shape} / {rval.shape}, expected "
+                                   f"{(len(labels), self.n_res)}")
+        else:
+            ridx, rval = np.zeros((len(labels), 1), np.uint16), np.zeros((len(labels), 1),
+                                                                         np.float32)
+        extra["d_ridx"] = cl.Buffer(self.rt.ctx, ro, hostbuf=ridx)
+        extra["d_rval"] = cl.Buffer(self.rt.ctx, ro, hostbuf=rval)
         bufs = {"fb": fbuf, "d_labels": cl.Buffer(self.rt.ctx, ro, hostbuf=labels),
                 "d_coef": cl.Buffer(self.rt.ctx, ro, hostbuf=coef),
                 "d_colour": cl.Buffer(self.rt.ctx, ro, hostbuf=np.ascontiguousarray(
@@ -163,6 +182,9 @@ class DTISession:
             tb = self.tbasis[:, :, new].astype(np.float64)[hot["labels"]]
             approx = tb[:, 0] + np.einsum("rk,rkm->rm", hot["coef"], tb[:, 1:])
             for i, j in enumerate(new):
+                if self.n_res:      # what the row's sparse residual adds at column j
+                    approx[:, i] += np.einsum("rm,rm->r", hot["rval"],
+                                              basis_at(hot["ridx"], self.n_haar, [j])[..., 0])
                 cols[j] = exact[:, i] - approx[:, i]
             while len(cols) > self._hot_columns_kept:
                 cols.popitem(last=False)
@@ -184,6 +206,9 @@ class DTISession:
                    "labels": self.store.load(f"labels_{t:05d}.npy")[rows],
                    "coef": self.store.load(f"coef_{t:05d}.npy")[rows].astype(np.float64),
                    "colour": self.store.load(f"colour_{t:05d}.npy")[rows].astype(np.float64)}
+            if self.n_res:
+                hot["ridx"] = self.store.load(f"ridx_{t:05d}.npy")[rows]
+                hot["rval"] = self.store.load(f"rval_{t:05d}.npy")[rows].astype(np.float64)
             self._hot[t] = hot
             while len(self._hot) > self._hot_frames_kept:
                 self._hot.popitem(last=False)
@@ -208,11 +233,14 @@ class DTISession:
             project_device(self.rt, self.n_clusters * self.n_basis, self.n_gathers,
                            self.d_basis, self.d_grad, self.d_partial, self.d_proj)
             proj = self.d_proj
+        if self.n_res:
+            haar_light_device(self.rt, self.n_gathers, self.d_grad, self.d_hwork, self.d_hlight)
         fbuf.direct_device(lights, t, "view", self.d_vdirect)
         n = fbuf.n_views
         launch(self.rt, self.rt.kernel("dti.cl", "dti_shade"), n, np.uint32(n),
                np.uint32(b["n_coef"]), b["d_labels"], b["d_coef"], b["d_colour"], proj,
-               self.d_vdirect, self.d_ind, self.d_beauty)
+               self.d_vdirect, np.uint32(self.n_res), b["d_ridx"], b["d_rval"], self.d_hlight,
+               self.d_ind, self.d_beauty)
         out = {}
         for name, buf in (("direct", self.d_vdirect), ("indirect", self.d_ind),
                           ("beauty", self.d_beauty)):

@@ -13,7 +13,9 @@ and, being deterministic, ends bit-identical to an uninterrupted one. The folder
 - ``tbasis.npy``, ``tmodel.npz``: (C, K + 1, N) run-time T bases, mean first; the sample rows'
   features and labels (each row's candidate clusters)
 - ``labels_F.npy``, ``coef_F.npy``, ``colour_F.npy``: run-time cluster, coefficients and rgb
-  factor of each view sample; ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the
+  factor of each view sample; ``ridx_F.npy`` (uint16), ``rval_F.npy`` (float32) (P, m): each
+  view sample's largest Haar coefficients of what the run-time model misses (:mod:`.haar`;
+  format version 2, absent in version 1); ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the
   reconstructed T rows before run-time compression
 """
 from __future__ import annotations
@@ -27,7 +29,8 @@ import numpy as np
 from ..imageio.atomic import atomic_path, write_json
 
 FORMAT = "pyclrender-dti"
-VERSION = 1
+VERSION = 2        # 2: the run-time model's sparse Haar residual (ridx_F, rval_F)
+READABLE = (1, 2)
 
 
 class DTIFileError(ValueError):
@@ -52,6 +55,10 @@ class DTIStore:
                 raise DTIFileError(f"{store.path}: exists but is not a NAME.dti folder "
                                    f"(no meta.json); remove it or choose another -o")
             store.meta = json.loads(store.meta_path.read_text())
+            if store.meta.get("version") != VERSION:   # never finish one version's run with another
+                raise DTIFileError(f"{store.path}: made by another version of pyclrender (format "
+                                   f"version {store.meta.get('version')!r}, this one writes "
+                                   f"{VERSION}); remove it or choose another -o")
             if store.meta.get("params") != params:
                 old = store.meta.get("params", {})
                 diff = sorted(k for k in set(old) | set(params) if old.get(k) != params.get(k))
@@ -78,6 +85,9 @@ class DTIStore:
         if store.meta.get("format") != FORMAT:
             raise DTIFileError(f"{store.meta_path}: format {store.meta.get('format')!r} is not "
                                f"{FORMAT!r}")
+        if store.meta.get("version") not in READABLE:
+            raise DTIFileError(f"{store.meta_path}: format version {store.meta.get('version')!r}; "
+                               f"this pyclrender reads versions {', '.join(map(str, READABLE))}")
         if not store.meta.get("complete"):
             raise DTIFileError(f"{store.path}: incomplete (the precompute was interrupted; run it "
                                f"again with the same parameters to finish it)")
