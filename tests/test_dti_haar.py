@@ -192,3 +192,27 @@ def test_a_version_1_file_relights_without_a_residual_and_is_never_resumed(pocl,
     np.testing.assert_array_equal(got, want)
     with pytest.raises(DTIFileError, match="another version"):
         DTIStore.create_or_resume(path, meta["params"])
+
+
+def test_the_near_light_fall_back_corrects_from_the_model_with_its_residual(pocl, tmp_path):
+    """With a full residual the model equals the reconstructed rows at every column, so the
+    exact-minus-model columns of the near-light fall-back are exact-minus-rows."""
+    scene = load_scene("cornell-animated")
+    path = tmp_path / "hot.dti"
+    st = precompute_animation(pocl, scene, path,
+                              Settings([0], W, H, N, explore=0.08, keep_rows=True,
+                                       tuning={"t_residual": padded_length(N)}),
+                              source="cornell-animated")
+    s = DTISession(pocl, path, scene=scene)
+    s.frame(0, [parse_light("point:pos=0.0,0,-0.97:color=1,1,1")])
+    assert s.hot_frames == 1
+    hot = s._hot[0]
+    rows, cols = hot["rows"], sorted(hot["cols"])
+    fb = s._frame(0)["fb"]
+    G, V = fb.pairs(np.repeat(rows, len(cols)), np.tile(cols, len(rows)))
+    exact = (G * V).reshape(len(rows), len(cols)).astype(np.float64)
+    stored = st.load("rows_00000.npy")[rows][:, cols].astype(np.float64)
+    got = np.stack([hot["cols"][j] for j in cols], axis=1)
+    scale = np.abs(exact).max()
+    np.testing.assert_allclose(got, exact - stored, atol=1e-5 * scale)
+    assert np.abs(exact - stored).max() > 1e-3 * scale      # the fall-back has work to do
