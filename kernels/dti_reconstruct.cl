@@ -255,13 +255,14 @@ __kernel void dti_rec_project(const uint n, const uint N, const uint K, const ui
 }
 
 /* The kept set as a binary heap whose root is the worst kept coefficient: a is worse than b
- * when |a| < |b|, or |a| == |b| and a's index is the higher. */
+ * when |a| < |b|, or |a| == |b| and a's index is the higher. The m best under that strict order
+ * are one set whatever order the candidates come in. */
 static bool dti_worse(const float va, const int ia, const float vb, const int ib)
 {
     return va < vb || (va == vb && ia > ib);
 }
 
-static void dti_sift_down(float *hv, int *hi, const uint m, uint p)
+static void dti_sift_down(float *hv, int *hi, float *hs, const uint m, uint p)
 {
     for (;;) {
         uint w = p;
@@ -271,74 +272,90 @@ static void dti_sift_down(float *hv, int *hi, const uint m, uint p)
         if (w == p) return;
         const float tv = hv[p]; hv[p] = hv[w]; hv[w] = tv;
         const int ti = hi[p]; hi[p] = hi[w]; hi[w] = ti;
+        const float ts = hs[p]; hs[p] = hs[w]; hs[w] = ts;
         p = w;
     }
 }
 
+/* Offer coefficient v of index j to the kept set (cnt of m filled so far). */
+static void dti_offer(float *hv, int *hi, float *hs, const uint m, uint *cnt, const float v,
+                      const int j)
+{
+    const float a = fabs(v);
+    if (*cnt < m) {
+        hv[*cnt] = a;
+        hi[*cnt] = j;
+        hs[*cnt] = v;
+        if (++*cnt == m)
+            for (int p = (int)m / 2 - 1; p >= 0; --p) dti_sift_down(hv, hi, hs, m, (uint)p);
+    } else if (dti_worse(hv[0], hi[0], a, j)) {
+        hv[0] = a;
+        hi[0] = j;
+        hs[0] = v;
+        dti_sift_down(hv, hi, hs, m, 0);
+    }
+}
+
+/* The residual, its transform and the selection in one pass a level: each detail coefficient is
+ * offered to the kept set as it is made (none is stored), the first level straight from the
+ * residual, the sums in place in work (n, Nh / 2): w[p] is written after w[2p], w[2p + 1] are
+ * read, and p <= 2p. */
 __kernel void dti_rec_residual(const uint n, const uint N, const uint Nh, const uint K,
                                const uint m, __global const float *G, __global const float *x,
                                __global const float *tbasis, __global const int *labels,
                                __global const float *coef, __global float *work,
-                               __global float *haar, __global ushort *idx_out,
-                               __global float *val_out)
+                               __global ushort *idx_out, __global float *val_out)
 {
     const uint b = get_global_id(0);
     if (b >= n) return;
     __global const float *g = G + (size_t)b * N;
     __global const float *xr = x + (size_t)b * N;
-    __global float *w = work + (size_t)b * Nh;
-    __global float *hh = haar + (size_t)b * Nh;
+    __global float *w = work + (size_t)b * (Nh / 2);
     const int c = labels[b];
+    __global const float *tb = tbasis + (size_t)max(c, 0) * (K + 1) * N;
     float a[DTI_REC_TKMAX];
     for (uint e = 0; e < K; ++e) a[e] = coef[(size_t)b * K + e];
-    for (uint j = 0; j < N; ++j) {
-        float r = 0.0f;
-        if (c >= 0) {
-            __global const float *tb = tbasis + (size_t)c * (K + 1) * N;
-            r = g[j] * xr[j] - tb[j];
-            for (uint e = 0; e < K; ++e) r -= a[e] * tb[(size_t)(e + 1) * N + j];
-        }
-        w[j] = r;
-    }
-    for (uint j = N; j < Nh; ++j) w[j] = 0.0f;
-    /* sums in place in w (w[p] is written after w[2p], w[2p + 1] are read, and p <= 2p),
-     * details into their places in hh */
+    float hv[DTI_REC_RMAX], hs[DTI_REC_RMAX];
+    int hi[DTI_REC_RMAX];
+    uint cnt = 0;
     const float h = 0.70710678118654752f;
-    for (uint len = Nh; len > 1; len >>= 1) {
+    for (uint p = 0; p < Nh / 2; ++p) {
+        float r2[2];
+        for (uint q = 0; q < 2; ++q) {
+            const uint j = 2 * p + q;
+            float r = 0.0f;
+            if (c >= 0 && j < N) {
+                r = g[j] * xr[j] - tb[j];
+                for (uint e = 0; e < K; ++e) r -= a[e] * tb[(size_t)(e + 1) * N + j];
+            }
+            r2[q] = r;
+        }
+        w[p] = (r2[0] + r2[1]) * h;
+        dti_offer(hv, hi, hs, m, &cnt, (r2[0] - r2[1]) * h, (int)(Nh / 2 + p));
+    }
+    for (uint len = Nh / 2; len > 1; len >>= 1) {
         const uint hl = len >> 1;
         for (uint p = 0; p < hl; ++p) {
             const float u = w[2 * p], v = w[2 * p + 1];
             w[p] = (u + v) * h;
-            hh[hl + p] = (u - v) * h;
+            dti_offer(hv, hi, hs, m, &cnt, (u - v) * h, (int)(hl + p));
         }
     }
-    hh[0] = w[0];
-    float hv[DTI_REC_RMAX];
-    int hi[DTI_REC_RMAX];
-    for (uint q = 0; q < m; ++q) {           /* the first m, heapified */
-        hv[q] = fabs(hh[q]);
-        hi[q] = (int)q;
-    }
-    for (int p = (int)m / 2 - 1; p >= 0; --p) dti_sift_down(hv, hi, m, (uint)p);
-    for (uint j = m; j < Nh; ++j) {          /* a later index only wins by a larger magnitude */
-        const float v = fabs(hh[j]);
-        if (v > hv[0]) {
-            hv[0] = v;
-            hi[0] = (int)j;
-            dti_sift_down(hv, hi, m, 0);
-        }
-    }
+    dti_offer(hv, hi, hs, m, &cnt, w[0], 0);
     for (uint q = 1; q < m; ++q) {           /* by index */
         const int t = hi[q];
+        const float ts = hs[q];
         int p = (int)q - 1;
         while (p >= 0 && hi[p] > t) {
             hi[p + 1] = hi[p];
+            hs[p + 1] = hs[p];
             --p;
         }
         hi[p + 1] = t;
+        hs[p + 1] = ts;
     }
     for (uint q = 0; q < m; ++q) {
         idx_out[(size_t)b * m + q] = (ushort)hi[q];
-        val_out[(size_t)b * m + q] = hh[hi[q]];
+        val_out[(size_t)b * m + q] = hs[q];
     }
 }

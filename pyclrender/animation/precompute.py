@@ -17,8 +17,10 @@ steps), into a resumable ``NAME.dti`` folder.
 For the run time, T = G V of every row is compressed again per cluster: an LPCA fit on a seeded
 sample of reconstructed T rows (reconstructed first, alone: a row's result depends on nothing
 but itself), classified in a sketch of their span (:mod:`.runtime_fit`), then one pass reconstructs every row and projects it on the best of its
-nearest sample rows' clusters. A relit frame is then a projection of the gathers' light once
-per cluster and a short dot product per view sample. Work is done in independent blocks (one
+nearest sample rows' clusters, keeping what that cluster's subspace misses as the row's largest
+coefficients in a Haar basis over the gathers (:mod:`.haar`). A relit frame is then a
+projection of the gathers' light once per cluster, one Haar transform of it, and a short dense
+and a short sparse dot product per view sample. Work is done in independent blocks (one
 frame, a block of rows), the unit a scale-out can farm out; everything is seeded, so a resumed
 run is bit-identical.
 """
