@@ -296,10 +296,11 @@ static void dti_offer(float *hv, int *hi, float *hs, const uint m, uint *cnt, co
     }
 }
 
-/* The residual, its transform and the selection in one pass a level: each detail coefficient is
- * offered to the kept set as it is made (none is stored), the first level straight from the
- * residual, the sums in place in work (n, Nh / 2): w[p] is written after w[2p], w[2p + 1] are
- * read, and p <= 2p. */
+/* The residual first (one vectorised pass over the row per basis vector, as dti_rec_project
+ * reads them: a strided read of all K + 1 basis rows per column was most of this kernel's
+ * time), into work (n, Nh); then the transform level by level in place (w[p] is written after
+ * w[2p], w[2p + 1] are read, and p <= 2p), each detail coefficient offered to the kept set as it
+ * is made (none is stored). */
 __kernel void dti_rec_residual(const uint n, const uint N, const uint Nh, const uint K,
                                const uint m, __global const float *G, __global const float *x,
                                __global const float *tbasis, __global const int *labels,
@@ -310,30 +311,30 @@ __kernel void dti_rec_residual(const uint n, const uint N, const uint Nh, const 
     if (b >= n) return;
     __global const float *g = G + (size_t)b * N;
     __global const float *xr = x + (size_t)b * N;
-    __global float *w = work + (size_t)b * (Nh / 2);
+    __global float *w = work + (size_t)b * Nh;
     const int c = labels[b];
-    __global const float *tb = tbasis + (size_t)max(c, 0) * (K + 1) * N;
-    float a[DTI_REC_TKMAX];
-    for (uint e = 0; e < K; ++e) a[e] = coef[(size_t)b * K + e];
+    if (c >= 0) {
+        __global const float *tb = tbasis + (size_t)c * (K + 1) * N;
+        uint j = 0;
+        for (; j + 4 <= N; j += 4)
+            vstore4(vload4(0, g + j) * vload4(0, xr + j) - vload4(0, tb + j), 0, w + j);
+        for (; j < N; ++j) w[j] = g[j] * xr[j] - tb[j];
+        for (uint e = 0; e < K; ++e) {
+            __global const float *ub = tb + (size_t)(e + 1) * N;
+            const float ae = coef[(size_t)b * K + e];
+            for (j = 0; j + 4 <= N; j += 4)
+                vstore4(vload4(0, w + j) - ae * vload4(0, ub + j), 0, w + j);
+            for (; j < N; ++j) w[j] -= ae * ub[j];
+        }
+        for (j = N; j < Nh; ++j) w[j] = 0.0f;
+    } else {
+        for (uint j = 0; j < Nh; ++j) w[j] = 0.0f;
+    }
     float hv[DTI_REC_RMAX], hs[DTI_REC_RMAX];
     int hi[DTI_REC_RMAX];
     uint cnt = 0;
     const float h = 0.70710678118654752f;
-    for (uint p = 0; p < Nh / 2; ++p) {
-        float r2[2];
-        for (uint q = 0; q < 2; ++q) {
-            const uint j = 2 * p + q;
-            float r = 0.0f;
-            if (c >= 0 && j < N) {
-                r = g[j] * xr[j] - tb[j];
-                for (uint e = 0; e < K; ++e) r -= a[e] * tb[(size_t)(e + 1) * N + j];
-            }
-            r2[q] = r;
-        }
-        w[p] = (r2[0] + r2[1]) * h;
-        dti_offer(hv, hi, hs, m, &cnt, (r2[0] - r2[1]) * h, (int)(Nh / 2 + p));
-    }
-    for (uint len = Nh / 2; len > 1; len >>= 1) {
+    for (uint len = Nh; len > 1; len >>= 1) {
         const uint hl = len >> 1;
         for (uint p = 0; p < hl; ++p) {
             const float u = w[2 * p], v = w[2 * p + 1];

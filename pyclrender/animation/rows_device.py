@@ -161,7 +161,7 @@ class RowKernels:
         launch(self.rt, self._k("dti_rec_residual"), n, np.uint32(n), np.uint32(self.N),
                np.uint32(Nh), np.uint32(self.K), np.uint32(m), d_g, d_x, self.d_tbasis,
                self._in("rlab", labels, np.int32), self._in("rcoef", coef, np.float32),
-               self._slot("rwork", 4 * n * (Nh // 2)), d_i, d_v)
+               self._slot("rwork", 4 * n * Nh), d_i, d_v)
         cl.enqueue_copy(self.rt.queue, idx, d_i)
         cl.enqueue_copy(self.rt.queue, val, d_v)
         return idx, val
