@@ -79,7 +79,10 @@ def derived(settings: Settings, n_explored: int) -> dict:
     # 128 x 72, 4,096 gathers, 8 frames, 3.26 % of the entries traced either way: reconstructed
     # rows 3.15 % from the dense tensor against 3.51 % with 8 components and 24 entries)
     k = int(min(8 if settings.gathers < 4096 else 12, max(2, settings.gathers // 16)))
-    clusters = int(min(64, max(1, n_explored // (8 * (k + 1)))))
+    # up to 128 clusters fitted on up to 12,000 explored rows (cornell-animated 320 x 180, 4,096
+    # gathers, 24 frames, explore 4 %: relit error against the dense tensor 2.52 % with 64 on
+    # 6,000, 2.43 % with 128 on 12,000, the subspaces' stage 36 -> 79 s)
+    clusters = int(min(128, max(1, n_explored // (8 * (k + 1)))))
     n_rows = settings.width * settings.height * len(settings.frames)
     # the run-time model: more rows a cluster beat more clusters until the sample is large
     # (cornell-animated 128 x 72, 1,024 gathers, 8 frames, relit error against the dense tensor:
@@ -89,6 +92,7 @@ def derived(settings: Settings, n_explored: int) -> dict:
     # 7.5 %): see runtime_fit
     fit_rows = int(min(n_rows, 48000))
     return {"v_components": k, "clusters": clusters, "entries_per_row": 3 * k,
+            "v_fit_rows": 12000,          # explored rows the V subspaces are fitted on
             "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(24, 3 * k)),
             "t_clusters": int(min(240, max(1, fit_rows // 100))), "fit_rows": fit_rows,
             "t_sketch": 256, "t_iterations": 4,
@@ -315,7 +319,7 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     if not store.done("vmodel"):
         k, C = d["v_components"], d["clusters"]
         rng = np.random.default_rng([settings.seed, 23])
-        fit_rows_idx = np.sort(rng.permutation(n_explored)[:min(n_explored, 6000)])
+        fit_rows_idx = np.sort(rng.permutation(n_explored)[:min(n_explored, d["v_fit_rows"])])
         X = explored_V[fit_rows_idx].astype(np.float64)
         model = LPCA(n_clusters=min(C, len(X)), n_components=min(k, N - 1),
                      max_iter=d["lpca_iterations"], init=d["lpca_init"],
