@@ -20,7 +20,7 @@ from ..core.launch import global_size, local_size_for
 from ..core.frame import frame_numpy, to_local_numpy
 from ..device import Runtime
 from ..integrators.device_scene import RAY_EPS
-from .haar import padded_length
+from .haar import haar_rows, padded_length
 from .lights import light_table
 
 # Entries a launch computes at most (bounded below by the device's allocation limit too).
@@ -389,7 +389,6 @@ def shade_numpy(s: ShadeInputs) -> tuple:
     p = proj[s.labels[ok]]
     val = p[:, 0] + np.einsum("ik,ikr->ir", s.coef[ok].astype(np.float64), p[:, 1:])
     if s.ridx is not None and s.ridx.shape[1]:
-        from .haar import haar_rows
         N = s.radiance.shape[0]
         hl = haar_rows(np.asarray(s.radiance, np.float64).T, padded_length(N)).T   # (Nh, 3)
         val += np.einsum("im,imr->ir", s.rval[ok].astype(np.float64), hl[s.ridx[ok]])
