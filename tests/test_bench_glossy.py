@@ -176,7 +176,28 @@ def test_kernel_hash_follows_cl_and_h_files_only(tmp_path):
     assert h1 != h0
     (tmp_path / "c.cl").write_text("")
     assert gref.kernel_hash(tmp_path) not in (h0, h1)
-    assert gref.code_version() == gref.kernel_hash()
+
+
+def test_code_version_follows_the_reference_programs_and_their_includes(tmp_path):
+    (tmp_path / "glossy.cl").write_text('#include "pathtrace.h"\nkernel void g() {}')
+    (tmp_path / "render.cl").write_text('#include "pathtrace.h"\nkernel void r() {}')
+    (tmp_path / "pathtrace.h").write_text('#include "philox.h"\n')
+    (tmp_path / "philox.h").write_text("#define P 1")
+    (tmp_path / "sdrc.cl").write_text("kernel void s() {}")
+    entries = gref.REFERENCE_PROGRAMS
+    h0 = gref.kernel_hash(tmp_path, entries)
+    (tmp_path / "sdrc.cl").write_text("kernel void s2() {}")   # another method's kernel
+    assert gref.kernel_hash(tmp_path, entries) == h0
+    (tmp_path / "philox.h").write_text("#define P 2")          # included two levels down
+    h1 = gref.kernel_hash(tmp_path, entries)
+    assert h1 != h0
+    (tmp_path / "render.cl").write_text('#include "pathtrace.h"\nkernel void r2() {}')
+    assert gref.kernel_hash(tmp_path, entries) not in (h0, h1)
+    (tmp_path / "philox.h").unlink()
+    with pytest.raises(FileNotFoundError, match="philox.h"):
+        gref.kernel_hash(tmp_path, entries)
+    assert gref.code_version() == gref.kernel_hash(entries=entries)
+    assert gref.code_version() != gref.kernel_hash()
 
 
 def test_scene_digest_sees_geometry_materials_and_camera():

@@ -12,8 +12,9 @@ with the reference (an MC run with the same seed would otherwise repeat the refe
 samples and look better than it is).
 
 The cache key is the scene's name and content digest, the resolution, the seed, the path depth and
-the code version (a hash of ``kernels/*.cl`` and ``kernels/*.h``): a kernel change invalidates
-every reference. A cached reference with enough samples is reused; one with fewer is extended
+the code version (a hash of the programs a reference runs, ``glossy.cl`` and ``render.cl``, with
+every header they include): a change there invalidates every reference, a change to another
+method's kernels (``sdrc.cl``, ``shrc.cl``, ...) does not. A cached reference with enough samples is reused; one with fewer is extended
 (more samples of the same streams, so the result equals a fresh one with the larger count).
 """
 from __future__ import annotations
@@ -23,6 +24,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,20 +51,48 @@ def reference_seed(seed: int, purpose: str) -> int:
     return (int(seed) ^ _SALTS[purpose]) & _SEED_MASK
 
 
-def kernel_hash(folder=None) -> str:
-    """SHA-256 (hex) over the names and contents of the ``.cl`` and ``.h`` files in ``folder``
-    (default: the kernels the device builds from)."""
+# The programs a reference runs: glossy_mc and the G-buffer (glossy.cl), the path tracer's layers
+# (render.cl).
+REFERENCE_PROGRAMS = ("glossy.cl", "render.cl")
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
+
+
+def kernel_files(folder: Path, entries) -> list:
+    """``entries`` and every file they include (``#include "..."``, transitively), sorted by name;
+    an include that is not in ``folder`` is an error."""
+    seen, todo = set(), list(entries)
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        path = folder / name
+        if not path.is_file():
+            raise FileNotFoundError(f"kernel source {path} not found (included by the reference's "
+                                    f"programs {', '.join(entries)})")
+        seen.add(name)
+        todo.extend(_INCLUDE.findall(path.read_text()))
+    return [folder / n for n in sorted(seen)]
+
+
+def kernel_hash(folder=None, entries=None) -> str:
+    """SHA-256 (hex) over the names and contents of kernel sources in ``folder`` (default: the
+    kernels the device builds from): the programs ``entries`` and what they include, or with
+    ``entries=None`` every ``.cl`` and ``.h`` file there."""
     folder = Path(folder) if folder is not None else kernel_dir()
+    if entries is None:
+        files = sorted(p for p in folder.iterdir() if p.suffix in (".cl", ".h") and p.is_file())
+    else:
+        files = kernel_files(folder, entries)
     h = hashlib.sha256()
-    files = sorted(p for p in folder.iterdir() if p.suffix in (".cl", ".h") and p.is_file())
     for p in files:
         h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()
 
 
 def code_version() -> str:
-    """The code version a reference is keyed by (the kernels' hash)."""
-    return kernel_hash()
+    """The code version a reference is keyed by: the hash of the programs it runs."""
+    return kernel_hash(entries=REFERENCE_PROGRAMS)
 
 
 def _digest(h, value) -> None:
