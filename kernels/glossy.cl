@@ -6,9 +6,11 @@
  * Incoming indirect radiance along a ray is the light reflected at its hit, without the hit's own
  * emission: pt_trace's direct + indirect. Streams: (seed, id, purpose) keyed, counted by sample. */
 #include "pathtrace.h"
+#include "lattice.h"
 
 #define PURPOSE_MC 1u
 #define PURPOSE_RECORD 2u
+#define PURPOSE_MC_SHIFT 3u
 
 /* Per pixel: position (3), shading normal (3), geometric normal (3), wo (3), t, material, or
  * material -1 where the ray misses. */
@@ -63,13 +65,18 @@ __kernel void radiance_batch(SCENE_PARAMS, const int n, __global const float *or
  * lobe's sampling routine, L_o = 1/N sum f_glossy cos L_i / pdf_lobe (samples below the surface
  * count as zero). Pixels without a glossy lobe (or a miss) get 0. Sample j of pixel i uses stream
  * (seed, i, PURPOSE_MC), sample index sample0 + j, so more samples extend the same sequence.
+ * lattice_g > 0: direction j is instead point j of the pixel's n_dirs-point rank-1 lattice
+ * (lattice.h; its shift from stream (seed, i, PURPOSE_MC_SHIFT, sample0)), the rest of its path
+ * from the stream above: unbiased, and the call's directions stratify the lobe (a call with
+ * another sample0 adds another, independent lattice).
  * n_split, n_light: the secondary estimator at each ray's hit (pt_trace_split; 1, 1: pt_trace). */
 __kernel void glossy_mc(SCENE_PARAMS, const int n, __global const float *pos,
                         __global const float *ns, __global const float *ng,
                         __global const float *wo_world, __global const int *material,
                         const int n_dirs, const uint sample0, const uint seed_lo,
                         const uint seed_hi, const int max_depth, const int n_split,
-                        const int n_light, __global float *out, __global uint *rays)
+                        const int n_light, const uint lattice_g, __global float *out,
+                        __global uint *rays)
 {
     const int i = get_global_id(0);
     if (i >= n) return;
@@ -83,11 +90,19 @@ __kernel void glossy_mc(SCENE_PARAMS, const int n, __global const float *pos,
         const frame_t f = frame_from_normal(vload3(i, ns));
         const float3 wo = frame_to_local(f, vload3(i, wo_world));
         const float scale = S.eps * (1.0f + fmax(fabs(p.x), fmax(fabs(p.y), fabs(p.z))));
+        float2 shift = (float2)(0.0f);
+        if (lattice_g > 0u) {
+            rng_t rs = rng_make(seed_lo, seed_hi, (uint)i, PURPOSE_MC_SHIFT, sample0);
+            shift = rng_next2(&rs);
+        }
         for (int j = 0; j < n_dirs && wo.z > 0.0f; ++j) {
             rng_t r = rng_make(seed_lo, seed_hi, (uint)i, PURPOSE_MC, sample0 + (uint)j);
+            const float2 u = rng_next2(&r);  /* drawn either way: the path's stream is the same */
             float pdf;
-            const float3 wi = sample_direction(bsdf_lobe_kind(&m), rng_next2(&r), wo,
-                                               bsdf_lobe_param(&m), &pdf);
+            const float3 wi = sample_direction(
+                bsdf_lobe_kind(&m), lattice_g > 0u ? lattice_point((uint)j, (uint)n_dirs,
+                                                                   lattice_g, shift) : u,
+                wo, bsdf_lobe_param(&m), &pdf);
             if (!(pdf > 0.0f) || wi.z <= 0.0f) continue;
             const float3 d = frame_to_world(f, wi);
             if (dot(d, gn) <= 0.0f) continue;

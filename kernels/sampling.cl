@@ -5,6 +5,7 @@
  * 1 for one wo per item and 0 for a single wo shared by the whole batch. */
 #include "philox.h"
 #include "sampling.h"
+#include "lattice.h"
 
 /* dirs[i], pdf[i] = sample of `kind` from uniforms u[i] (and wo[i], param). */
 __kernel void sample_batch(const uint n, const int kind, const float param,
@@ -43,6 +44,16 @@ __kernel void sample_ggx_philox(const uint n, const uint seed_lo, const uint see
     float p;
     vstore3(sample_ggx(u, vload3(gid * wo_step, wo), alpha, &p), gid, dirs);
     pdf[gid] = p;
+}
+
+/* u[i] = point j[i] of the n_pts-point rank-1 lattice with generator g, shifted by shift[i]
+ * (lattice.h; numpy reference pyclrender.core.lattice.lattice_points). */
+__kernel void lattice_batch(const uint n, const uint n_pts, const uint g, __global const uint *j,
+                            __global const float *shift, __global float *u)
+{
+    const uint gid = get_global_id(0);
+    if (gid >= n) return;
+    vstore2(lattice_point(j[gid], n_pts, g, vload2(gid, shift)), gid, u);
 }
 
 /* Frames of unit normals: basis (n, 9) as rows t, b, n; to_local[i] = to_local(frame_i, v[i]) and

@@ -9,8 +9,8 @@
  * 64-bit atomics are needed.
  *
  * Per wave:
- *   sdrc_request  one work item per (wave pixel, lobe sample j): sample w_j (the stream the shade
- *                 kernel repeats), find the up-facing records of the pixel; unless one of them
+ *   sdrc_request  one work item per (wave pixel, lobe sample j): sample w_j (point j of the
+ *                 pixel's shifted lattice, or an independent draw), find the up-facing records of the pixel; unless one of them
  *                 holds a full cell (K samples) for w_j, emit a request for a new sample in the
  *                 cell of the heaviest up-facing record (compacted with an atomic counter; the host
  *                 sorts by item id, so the order of the atomics does not matter);
@@ -23,12 +23,15 @@
  *                 (no second draw and BSDF evaluation) and slots (the fill only adds keys, so a
  *                 found slot stays valid unless the table was rebuilt: the host says which);
  *                 only pairs the request did not find are searched again.
- * Streams: lobe samples (seed, pixel, PURPOSE_SDRC_DIR, j), fallbacks (seed, pixel,
+ * Streams: lattice shifts (seed, pixel, PURPOSE_SDRC_SHIFT, 0), independent lobe samples (seed,
+ * pixel, PURPOSE_SDRC_DIR, j), fallbacks (seed, pixel,
  * PURPOSE_SDRC_FALLBACK, j): results depend on the seed only, not on batch or work-group size. */
 #include "pathtrace.h"
+#include "lattice.h"
 
 #define PURPOSE_SDRC_DIR 5u
 #define PURPOSE_SDRC_FALLBACK 6u
+#define PURPOSE_SDRC_SHIFT 7u
 #define SDRC_MAX_PROBES 4096
 #define SDRC_SLOT_UNKNOWN (-2)  /* item_slot: the request kernel did not look this pair up */
 
@@ -83,15 +86,24 @@ inline float3 sdrc_get3(size_t i, __global const float *a)
     return (float3)(a[3 * i], a[3 * i + 1], a[3 * i + 2]);
 }
 
-/* Lobe sample j of the pixel: world direction, weight f cos / pdf; false when it is dropped
- * (below the shading or geometric surface, zero pdf). Same draws as glossy_mc's, other purpose. */
+/* Lobe sample j of the pixel's n_dirs: world direction, weight f cos / pdf; false when it is
+ * dropped (below the shading or geometric surface, zero pdf). lattice_g > 0: the lattice point j
+ * (shift: stream (seed, pixel, PURPOSE_SDRC_SHIFT, 0)); 0: independent draws, stream (seed,
+ * pixel, PURPOSE_SDRC_DIR, j), as glossy_mc's with another purpose. */
 inline int sdrc_lobe_sample(const Material *m, frame_t f, float3 wo, float3 gn, uint pixel,
-                            uint j, uint seed_lo, uint seed_hi, float3 *dir, float3 *weight)
+                            uint j, uint n_dirs, uint lattice_g, uint seed_lo, uint seed_hi,
+                            float3 *dir, float3 *weight)
 {
-    rng_t r = rng_make(seed_lo, seed_hi, pixel, PURPOSE_SDRC_DIR, j);
+    float2 u;
+    if (lattice_g > 0u) {
+        rng_t r = rng_make(seed_lo, seed_hi, pixel, PURPOSE_SDRC_SHIFT, 0u);
+        u = lattice_point(j, n_dirs, lattice_g, rng_next2(&r));
+    } else {
+        rng_t r = rng_make(seed_lo, seed_hi, pixel, PURPOSE_SDRC_DIR, j);
+        u = rng_next2(&r);
+    }
     float pdf;
-    const float3 wi = sample_direction(bsdf_lobe_kind(m), rng_next2(&r), wo, bsdf_lobe_param(m),
-                                       &pdf);
+    const float3 wi = sample_direction(bsdf_lobe_kind(m), u, wo, bsdf_lobe_param(m), &pdf);
     if (!(pdf > 0.0f) || wi.z <= 0.0f) return 0;
     const float3 d = frame_to_world(f, wi);
     if (dot(d, gn) <= 0.0f) return 0;
@@ -109,8 +121,8 @@ inline int sdrc_lobe_sample(const Material *m, frame_t f, float3 wo, float3 gn, 
 
 __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_PIXEL_PARAMS,
                            __global const float *cell_sum, __global const int *cell_count,
-                           const int k_full, const uint seed_lo, const uint seed_hi,
-                           __global int *n_out, __global int *out_item, __global int *out_rec,
+                           const int k_full, const uint lattice_g, const uint seed_lo,
+                           const uint seed_hi, __global int *n_out, __global int *out_item, __global int *out_rec,
                            __global uint *out_cell, __global float *out_dir,
                            const int max_pairs, __global float *item_dir,
                            __global float *item_wt, __global int *item_slot)
@@ -133,7 +145,8 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
     const float3 wo = frame_to_local(f, vload3(px, wo_world));
     if (wo.z <= 0.0f) return;
     float3 d, wt;
-    if (!sdrc_lobe_sample(&m, f, wo, vload3(px, ng), (uint)px, (uint)j, seed_lo, seed_hi, &d, &wt))
+    if (!sdrc_lobe_sample(&m, f, wo, vload3(px, ng), (uint)px, (uint)j, (uint)n_dirs, lattice_g,
+                          seed_lo, seed_hi, &d, &wt))
         return;
     sdrc_put3(d, (size_t)item, item_dir);
     sdrc_put3(wt, (size_t)item, item_wt);

@@ -94,6 +94,32 @@ def test_mc_furnace_one_bounce_gives_lobe_albedo_times_rho_le(rt, floor, lobe):
         (one[mask].mean(axis=0), want.mean(axis=0), se)
 
 
+def test_stratified_directions_stay_unbiased_in_the_furnace(rt):
+    """One bounce in the furnace, the point's directions on a shifted lattice: the mean is the
+    lobe's albedo times rho Le (unbiased; what the lattice saves is measured by the bench and
+    on a piecewise-constant integrand in tests/test_lattice.py, the furnace's error being its
+    light samples'); extending by ``sample0`` adds an independent lattice, and the MC method
+    uses the lattice."""
+    if rt.oclgrind:
+        pytest.skip("statistics need many samples; too slow on Oclgrind")
+    lobe = M.ward("lobe", (0.5, 0.4, 0.3), 0.1)
+    ds, g, mask, theta = _setup(rt, lobe, 16)
+    want = albedo_table(lobe, theta[mask]) * RHO * LE
+    got = glossy_mc(ds, g, 64, seed=4, max_depth=1, stratified=True).image.reshape(-1, 3)[mask]
+    iid = glossy_mc(ds, g, 64, seed=4, max_depth=1).image.reshape(-1, 3)[mask]
+    assert not np.allclose(got, iid)
+    d = got - want
+    se = d.std(axis=0) / math.sqrt(mask.sum())
+    assert np.all(np.abs(d.mean(axis=0)) < 4 * se + 0.005 * want.mean(axis=0))
+    second = glossy_mc(ds, g, 64, seed=4, sample0=64, max_depth=1,
+                       stratified=True).image.reshape(-1, 3)[mask]
+    assert not np.allclose(second, got)                  # another shift: another lattice
+    err = float(np.mean((got - want) ** 2))
+    assert float(np.mean(((got + second) / 2 - want) ** 2)) < 0.75 * err
+    mc = get_method("mc")
+    assert mc.stratified and mc.estimate(ds, g, 16, seed=4).parameters["stratified"]
+
+
 def test_mc_furnace_all_bounces_stays_within_the_albedo_bounds(rt):
     if rt.oclgrind:
         pytest.skip("statistics need many samples; too slow on Oclgrind")

@@ -263,6 +263,19 @@ def test_sdrc_converges_along_the_effort_ladder_and_never_leaves_black_pixels(rt
         SDRC().schedule(e) for e in (0.5, 2, 8))
 
 
+def test_stratified_directions_beat_independent_ones_at_the_same_effort(rt):
+    """A pixel integrates the cache's piecewise-constant cell means over its lobe: its N
+    directions on a shifted lattice (the default) leave far less error than N independent
+    draws of the same cache (same seed, so the same records and cells)."""
+    if rt.oclgrind:
+        pytest.skip("two cached estimates at 128 px; too slow on Oclgrind")
+    scene, ds, g, ref = ladder_reference(rt)
+    mask = ref.mean(1) > 1e-4
+    err = {s: relmse(SDRC(stratified_directions=s, **CACHE_ONLY).estimate(ds, g, 2, seed=3).image,
+                     ref, mask) for s in (True, False)}
+    assert err[True] < 0.8 * err[False], err
+
+
 def test_sdrc_reflections_of_the_chess_pieces_in_the_board_are_not_darkened(rt):
     """Issue 4: a record on the board whose narrow lobe missed every piece had d = inf, so the
     largest radius, and lent its black sky to neighbours whose lobes hit a piece; the board's
@@ -379,7 +392,8 @@ def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
     """At 256 px the records of sharp lobes serve about one pixel each: those materials go to
     MC, the broad ones stay cached. The handed-over pixels get mc_rays_per_effort * effort rays
     (fixed), or the rays that the cache's measured time buys them (time-shared: MC's first
-    batch extended by the same sample sequence), and their image is MC's with that many rays."""
+    batch extended by the same paths' streams, a second lattice of directions), and their image
+    is MC's with that many rays (stratified, as the MC method)."""
     if rt.oclgrind:
         pytest.skip("too slow on Oclgrind")
     scene = load_scene("gloss-ladder").with_resolution(256, 128)
@@ -407,7 +421,8 @@ def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
         first = dataclasses.replace(g, material=np.where(handed, g.material, -1)
                                     .astype(np.int32))
         want = (glossy_mc(ds, probe, 1, seed=derived_seed(1, 8)).rays / len(cached_px)) / (
-            glossy_mc(ds, first, floor, seed=derived_seed(1, 7)).rays / (floor * handed.sum()))
+            glossy_mc(ds, first, floor, seed=derived_seed(1, 7), stratified=True).rays
+            / (floor * handed.sum()))
         assert ratio == pytest.approx(want, rel=1e-5) and 0.25 < ratio < 4 and ratio != 1
         assert n_mc == handover_rays(floor, h["cache_s"], h["mc_seconds_per_pixel_ray"] * ratio,
                                      h["cached_pixels"])
@@ -418,7 +433,12 @@ def test_sharp_lobes_are_handed_over_to_mc(rt, time_share):
     img = r.image.reshape(-1, 3)
     assert np.all(np.isfinite(img)) and np.all(img[handed].max(1) >= 0)
     masked = dataclasses.replace(g, material=np.where(handed, g.material, -1).astype(np.int32))
-    mc = glossy_mc(ds, masked, n_mc, seed=derived_seed(1, 7)).image.reshape(-1, 3)
+    mc = glossy_mc(ds, masked, floor, seed=derived_seed(1, 7), stratified=True).image
+    if n_mc > floor:
+        more = glossy_mc(ds, masked, n_mc - floor, seed=derived_seed(1, 7), sample0=floor,
+                         stratified=True).image
+        mc = (floor * mc + (n_mc - floor) * more) / n_mc
+    mc = mc.reshape(-1, 3)
     np.testing.assert_allclose(img[handed], mc[handed], rtol=1e-5, atol=1e-7)
 
 
@@ -441,7 +461,7 @@ def test_below_min_cache_cells_every_glossy_pixel_is_plain_mc(rt):
     assert p["mc_rays_per_point"] == p["handover"]["rays"] == n == 32
     lobed = glossy_pixels(scene.material_records(), g)
     assert p["handover"]["cached_pixels"] == 0 and p["handover"]["handed_pixels"] == lobed.sum()
-    mc = glossy_mc(ds, g, n, seed=derived_seed(2, 7)).image.reshape(-1, 3)
+    mc = glossy_mc(ds, g, n, seed=derived_seed(2, 7), stratified=True).image.reshape(-1, 3)
     img = r.image.reshape(-1, 3)
     np.testing.assert_allclose(img[lobed], mc[lobed], rtol=1e-5, atol=1e-7)
     np.testing.assert_array_equal(m.estimate(ds, g, effort, seed=2).image, r.image)

@@ -70,7 +70,8 @@ def test_glossy_mc_with_splits_has_the_same_mean(rt):
     g = compute_gbuffer(ds)
     a = glossy_mc(ds, g, 256, seed=1).image
     b = glossy_mc(ds, g, 128, seed=2, splits=2, light_samples=2)
-    assert b.parameters == {"rays_per_point": 128, "splits": 2, "light_samples": 2}
+    assert b.parameters == {"rays_per_point": 128, "splits": 2, "light_samples": 2,
+                            "stratified": False}
     on = a.sum(-1) > 0
     assert abs(b.image[on].mean() / a[on].mean() - 1) < 0.03
 

@@ -144,7 +144,8 @@ def test_automatic_mode_hands_phong_1000_to_mc(rt):
     res = SHRC().estimate(ds, g, 1, seed=3)
     assert res.parameters["materials"]["phong-1000"]["handed_to_mc"] is True
     masked = dataclasses.replace(g, material=np.where(on, g.material, -1).astype(np.int32))
-    mc = glossy_mc(ds, masked, res.parameters["mc_rays_per_point"], seed=derived_seed(3, 7))
+    mc = glossy_mc(ds, masked, res.parameters["mc_rays_per_point"], seed=derived_seed(3, 7),
+                   stratified=True)  # as the MC method
     np.testing.assert_array_equal(res.image.reshape(-1, 3)[on], mc.image.reshape(-1, 3)[on])
 
 

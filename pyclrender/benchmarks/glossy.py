@@ -254,13 +254,17 @@ def secondary_estimator(method: str, parameters: dict) -> str:
     splits = int(parameters.get("splits", 1))
     lights = int(parameters.get("light_samples", 1))
     one = "one path (1 light sample and 1 continuation at the hit)"
+    lattice = parameters.get("stratified", parameters.get("stratified_directions"))
+    dirs = "" if lattice is None else \
+        ("; a pixel's lobe directions: a shifted rank-1 lattice" if lattice
+         else "; a pixel's lobe directions: independent draws")
     if splits == 1 and lights == 1:
-        return one
+        return one + dirs
     what = (f"{splits} continuations sharing the ray, {lights} light sample"
             f"{'s' if lights > 1 else ''} each at the hit")
     if method == "sdrc":  # its stored samples; the MC that takes handed-over materials: one path
-        return f"stored samples: {what}; hand-over to MC: {one}"
-    return what
+        return f"stored samples: {what}; hand-over to MC: {one}{dirs}"
+    return what + dirs
 
 
 def _resolution(scene, width: int) -> tuple:

@@ -33,7 +33,9 @@ whose loop runs on the device (``kernels/sdrc.cl``).
 
 N (directions a pixel integrates, cheap: O(1) lookups) is decoupled from M (the cache's
 directional resolution) and K (samples a cell averages); ``effort`` sets all three
-(:meth:`SDRC.schedule`).
+(:meth:`SDRC.schedule`). A pixel's N directions are a randomly shifted rank-1 lattice through its
+lobe's sampling (:mod:`pyclrender.core.lattice`): unbiased, and they integrate the piecewise-
+constant cell means far better than independent draws.
 """
 from __future__ import annotations
 
@@ -45,6 +47,7 @@ import numpy as np
 import pyopencl as cl
 
 from ..core.launch import global_size
+from ..core.lattice import lattice_generator
 from ..core.rng import split_seed
 from ..integrators.glossy import GlossyResult, check_secondary, glossy_mc
 from ..integrators.glossy_methods import check_effort
@@ -105,11 +108,13 @@ class SDRC:
     cells_per_effort : float, default 4
         M = round(cells_per_effort * effort): directional cells a lobe spans (and seeds a
         record).
-    oversampling : int, default 16
+    oversampling : int, default 8
         N = oversampling * M lobe directions a pixel integrates. Measured on gloss-ladder at
-        512 px (effort 3, splits 8): M = 2e, N = 8M gave relMSE 0.047 / 0.059 on Phong 10 /
-        Ward 0.3, M = 4e, N = 16M 0.014 / 0.023 at 2.2x the cache's time; once stored samples
-        are split, the floor is the pixel's directions, not the cells' noise.
+        512 px (effort 3, splits 8, independent directions): M = 2e, N = 8M gave relMSE 0.047 /
+        0.059 on Phong 10 / Ward 0.3, M = 4e, N = 16M 0.014 / 0.023 at 2.2x the cache's time.
+        With stratified directions 8 and 16 are even at equal time (relMSE x time over MC's,
+        two seeds, 8 / 16 s: 0.82, 0.86 / 0.69, 0.74 with 8 against 1.02, 0.84 / 0.70, 0.71
+        with 16); 8 is the cheaper.
     samples_per_cell : float, default 2
         K = max(1, round(samples_per_cell * sqrt(effort))): samples a cell averages before
         it stops being refilled.
@@ -131,17 +136,17 @@ class SDRC:
         Interleaved pixel subsets of the directional lazy evaluation.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
-    handover_pixels_per_record : float, default 4
+    handover_pixels_per_record : float, default 2
         A material whose glossy pixels number fewer than this many per record (sharp lobes:
         radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
         gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
         gave 0.57 and 0.42 of MC's relMSE, 4.8 and 3.3 (Phong 30, Ward 0.1) 5.0 and 1.7 times.
-        With split stored samples (effort 2): 4 caches Phong 30 at relMSE 0.026 against 0.049
-        handed over, for 2.4x the time MC would give it; 2.5 also caches Ward 0.1 (0.052
-        against 0.068) and cost 2.2x the whole run. Since the hand-over gets MC's share of the
-        time, 4 pays (side by side, 512 px, budgets 8 and 16 s, idle: relMSE x time over MC's
-        0.87 and 0.94 with 4 against 0.97 and 1.00 with 8; Phong 30, now cached, 0.71 against
-        1.41; Ward 0.1, 3.3 pixels a record, stays handed over). Default 4.
+        With split stored samples 4 paid against 8 (relMSE x time over MC's 0.87 / 0.94 against
+        0.97 / 1.00 at 8 / 16 s). With stratified directions the cache pays on sharper lobes:
+        2 caches Phong 100 and Ward 0.1 as well (side by side, 8 / 16 s, against independent-
+        direction MC: overall 0.65 / 0.56 with 2, 0.77 / 0.67 with 4, 0.86 / 0.62 with 1, which
+        also caches Ward 0.05 at no gain; Phong 100 0.46 / 0.38 and Ward 0.1 0.74 / 0.47 cached
+        against 0.92 / 0.78 and 0.95 / 0.99 handed over). Default 2.
     mc_rays_per_effort : float, default 16
         The least rays per pixel of the MC that takes the handed-over materials
         (round(this * effort)); with ``handover_time_share`` the first batch of them, whose
@@ -187,6 +192,15 @@ class SDRC:
         and 0.082, 0.069, 0.059, 0.059 on Ward 0.3 for 4-15 % more total time; 4 light samples
         instead gave 0.054 and 0.106. MC itself is best with 1, 1 (splits 2 and 4 cost it 1.3
         and 2x the relMSE at equal time: a pixel's ray is not reused).
+    stratified_directions : bool, default True
+        A pixel's N lobe directions are the points of a randomly shifted rank-1 lattice
+        (:mod:`pyclrender.core.lattice`) mapped through the lobe's sampling routine, instead of
+        N independent draws: each direction alone has the lobe's distribution (unbiased), and
+        together they cover the lobe evenly. What a pixel integrates is the cache's piecewise
+        constant cell means, which stratification integrates far better than independent
+        points do: gloss-ladder, 512 px, 16 s, side by side, relMSE of the cached Phong 10,
+        Phong 30 and Ward 0.3 0.0057, 0.0065, 0.021 against 0.0115, 0.0140, 0.028. The
+        hand-over's MC uses the lattice too, as the MC method does.
     device_placement : bool, optional
         Search the pixel-record and record-record neighbours of placement on the device
         (a hashed grid, :mod:`.ball_pairs`) or with host kd-trees; the placement is the same.
@@ -202,16 +216,17 @@ class SDRC:
 
     name = "sdrc"
 
-    def __init__(self, cells_per_effort: float = 4.0, oversampling: int = 16,
+    def __init__(self, cells_per_effort: float = 4.0, oversampling: int = 8,
                  samples_per_cell: float = 2.0, tolerance: float = 1.0,
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 4.0,
+                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 2.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
                  uncached_mc_rays_per_effort: float = 64.0,
                  splits: int = 8, light_samples: int = 1,
+                 stratified_directions: bool = True,
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
@@ -237,6 +252,7 @@ class SDRC:
         self.uncached_mc_rays_per_effort = uncached_mc_rays_per_effort
         self.splits = splits
         self.light_samples = light_samples
+        self.stratified_directions = stratified_directions
         self.device_placement = device_placement
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
@@ -478,7 +494,8 @@ class _SDRCRun:
             # rays follow the effort alone, so the image is reproducible for a seed
             seed = derived_seed(self.seed, 7)
             n0 = self.n_mc if n_cached else self.n_uncached
-            mc = glossy_mc(self.ds, masked, n0, seed=seed, max_depth=self.o.max_depth)
+            mc = glossy_mc(self.ds, masked, n0, seed=seed, max_depth=self.o.max_depth,
+                           stratified=self.o.stratified_directions)
             first_s = time.perf_counter() - t0
             c = first_s / (n0 * n_handed)  # MC's seconds a pixel and ray, measured here
             handed_rpp = mc.rays / (n0 * n_handed)  # rays a path on the handed-over pixels
@@ -488,9 +505,10 @@ class _SDRCRun:
             self.n_mc = handover_rays(n0, cache_s / self.o.cache_time_share, c * ratio,
                                       n_cached) if self.o.handover_time_share else n0
             mc_image, mc_rays = mc.image.reshape(-1, 3), mc.rays + probe_rays
-            if self.n_mc > n0:  # the same sample sequence, extended: rays n0 .. n_mc - 1
+            if self.n_mc > n0:  # the same paths' streams, extended: rays n0 .. n_mc - 1
                 more = glossy_mc(self.ds, masked, self.n_mc - n0, seed=seed, sample0=n0,
-                                 max_depth=self.o.max_depth)
+                                 max_depth=self.o.max_depth,
+                                 stratified=self.o.stratified_directions)
                 mc_image = (n0 * mc_image + (self.n_mc - n0) * more.image.reshape(-1, 3)) \
                     / self.n_mc
                 mc_rays += more.rays
@@ -598,6 +616,7 @@ class _SDRCRun:
         d_item_slot = self.rt.scratch(4 * max_pairs * cap)
         d_stats = cl.Buffer(rt.ctx, mf.READ_WRITE, 12 * global_size(largest, (_LAUNCH_QUANTUM,)))
         request = rt.kernel("sdrc.cl", "sdrc_request")
+        lattice_g = lattice_generator(N) if self.o.stratified_directions else 0
         shade = rt.kernel("sdrc.cl", "sdrc_shade")
         scene_args = self.ds.args()
         for v in range(self.o.waves):
@@ -617,7 +636,8 @@ class _SDRCRun:
             n_items = len(wl) * N
             request(rt.queue, (global_size(n_items, (_LAUNCH_QUANTUM,)),), None, *scene_args,
                     np.int32(len(wl)), np.int32(N), *pix, t_hi, t_lo, mask, t_sum, t_count,
-                    np.int32(self.k_full), np.uint32(lo), np.uint32(hi), d_n, d_item, d_rec,
+                    np.int32(self.k_full), np.uint32(lattice_g), np.uint32(lo), np.uint32(hi),
+                    d_n, d_item, d_rec,
                     d_cell, d_dir, np.int32(max_pairs), d_item_dir, d_item_wt, d_item_slot)
             n_req = np.empty(1, np.int32)
             cl.enqueue_copy(rt.queue, n_req, d_n)
@@ -709,6 +729,7 @@ class _SDRCRun:
                 "cache_off_below_min_cells": bool(getattr(self, "cache_off", False)),
                 "min_cache_cells": self.o.min_cache_cells,
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
+                "stratified_directions": bool(self.o.stratified_directions),
                 "device_placement": self.search_rt is not None,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
                 "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,

@@ -214,7 +214,7 @@ class SHRC:
             masked = dataclasses.replace(gbuf, material=np.where(handed, gbuf.material, -1)
                                          .astype(np.int32))
             mc = glossy_mc(dscene, masked, n_mc, seed=derived_seed(seed, 7),
-                           max_depth=self.max_depth)
+                           max_depth=self.max_depth, stratified=True)  # as the MC method
             image[handed] = mc.image.reshape(-1, 3)[handed]
             rays += mc.rays
         seconds = time.perf_counter() - t0

@@ -15,6 +15,7 @@ from typing import Optional
 import numpy as np
 import pyopencl as cl
 
+from ..core.lattice import lattice_generator
 from ..core.rng import split_seed
 from ..device import Runtime
 from .device_scene import DeviceScene
@@ -154,10 +155,13 @@ def radiance_batch(dscene: DeviceScene, origins, normals, directions, ids, sampl
 
 def glossy_mc(dscene: DeviceScene, gbuf: GBuffer, n_dirs: int, seed: int = 0, sample0: int = 0,
               max_depth: int = DEFAULT_MAX_DEPTH, splits: int = 1,
-              light_samples: int = 1) -> GlossyResult:
+              light_samples: int = 1, stratified: bool = False) -> GlossyResult:
     """MC BRDF importance sampling of the glossy term with ``n_dirs`` rays per shading point;
     ``splits`` and ``light_samples``: the secondary estimator at each ray's hit (see
-    :func:`radiance_batch`)."""
+    :func:`radiance_batch`). ``stratified``: the point's n_dirs directions are a randomly
+    shifted rank-1 lattice through the lobe's sampling (:mod:`pyclrender.core.lattice`; still
+    unbiased), not independent draws; a call with another ``sample0`` adds an independent
+    lattice (its own random shift), so batches still combine by their counts."""
     if n_dirs < 1:
         raise ValueError(f"n_dirs must be >= 1, got {n_dirs}")
     splits, light_samples = check_secondary(splits, light_samples)
@@ -175,10 +179,11 @@ def glossy_mc(dscene: DeviceScene, gbuf: GBuffer, n_dirs: int, seed: int = 0, sa
     rt.kernel("glossy.cl", "glossy_mc")(
         rt.queue, (gbuf.n,), None, *dscene.args(), np.int32(gbuf.n), *ins, np.int32(n_dirs),
         np.uint32(sample0), np.uint32(lo), np.uint32(hi), np.int32(max_depth), np.int32(splits),
-        np.int32(light_samples), d_out, d_rays)
+        np.int32(light_samples), np.uint32(lattice_generator(n_dirs) if stratified else 0),
+        d_out, d_rays)
     cl.enqueue_copy(rt.queue, out, d_out)
     cl.enqueue_copy(rt.queue, rays, d_rays)
     return GlossyResult("mc", out.reshape(gbuf.height, gbuf.width, 3), time.perf_counter() - t0,
                         int(rays.sum(dtype=np.int64)),
                         parameters={"rays_per_point": n_dirs, "splits": splits,
-                                    "light_samples": light_samples})
+                                    "light_samples": light_samples, "stratified": stratified})

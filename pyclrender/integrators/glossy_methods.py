@@ -42,16 +42,20 @@ class MonteCarlo:
 
     ``splits`` and ``light_samples`` choose the secondary estimator at each ray's hit (the
     mean of that many continuations, each with that many light samples; see
-    :func:`pyclrender.integrators.glossy.radiance_batch`).
+    :func:`pyclrender.integrators.glossy.radiance_batch`). ``stratified`` (default): the directions
+    of a point form a randomly shifted rank-1 lattice
+    (:func:`~pyclrender.integrators.glossy.glossy_mc`): at equal time on gloss-ladder, 512 px,
+    relMSE x time 0.72 and 0.80 of independent directions' at 8 and 16 s.
     """
 
     name = "mc"
 
-    def __init__(self, splits: int = 1, light_samples: int = 1):
+    def __init__(self, splits: int = 1, light_samples: int = 1, stratified: bool = True):
         self.splits = splits
         self.light_samples = light_samples
+        self.stratified = stratified
 
     def estimate(self, dscene, gbuf, effort, seed=0) -> GlossyResult:
         n = max(1, int(round(check_effort(effort))))
         return glossy_mc(dscene, gbuf, n, seed=seed, splits=self.splits,
-                         light_samples=self.light_samples)
+                         light_samples=self.light_samples, stratified=self.stratified)
