@@ -112,9 +112,9 @@ class SDRC:
         N = oversampling * M lobe directions a pixel integrates. Measured on gloss-ladder at
         512 px (effort 3, splits 8, independent directions): M = 2e, N = 8M gave relMSE 0.047 /
         0.059 on Phong 10 / Ward 0.3, M = 4e, N = 16M 0.014 / 0.023 at 2.2x the cache's time.
-        With stratified directions 8 and 16 are even at equal time (relMSE x time over MC's,
-        two seeds, 8 / 16 s: 0.82, 0.86 / 0.69, 0.74 with 8 against 1.02, 0.84 / 0.70, 0.71
-        with 16); 8 is the cheaper.
+        With stratified directions 8 beats 16 at equal time (relMSE x time over MC's at 16 s,
+        three seeds: 0.72, 0.81, 0.77 against 0.92, 0.83, 0.86); splits 4 instead of 8 gave
+        0.77, 0.83, 0.78 and samples_per_cell 4 instead of 2 0.77, 0.98, 1.02.
     samples_per_cell : float, default 2
         K = max(1, round(samples_per_cell * sqrt(effort))): samples a cell averages before
         it stops being refilled.
@@ -136,17 +136,17 @@ class SDRC:
         Interleaved pixel subsets of the directional lazy evaluation.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
-    handover_pixels_per_record : float, default 2
+    handover_pixels_per_record : float, default 4
         A material whose glossy pixels number fewer than this many per record (sharp lobes:
         radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
         gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
         gave 0.57 and 0.42 of MC's relMSE, 4.8 and 3.3 (Phong 30, Ward 0.1) 5.0 and 1.7 times.
         With split stored samples 4 paid against 8 (relMSE x time over MC's 0.87 / 0.94 against
-        0.97 / 1.00 at 8 / 16 s). With stratified directions the cache pays on sharper lobes:
-        2 caches Phong 100 and Ward 0.1 as well (side by side, 8 / 16 s, against independent-
-        direction MC: overall 0.65 / 0.56 with 2, 0.77 / 0.67 with 4, 0.86 / 0.62 with 1, which
-        also caches Ward 0.05 at no gain; Phong 100 0.46 / 0.38 and Ward 0.1 0.74 / 0.47 cached
-        against 0.92 / 0.78 and 0.95 / 0.99 handed over). Default 2.
+        0.97 / 1.00 at 8 / 16 s). With stratified directions in both SDRC and MC, 2 also caches
+        Phong 100 and Ward 0.1, which does not pay: mean over three seeds, relMSE x time over
+        MC's 1.00 / 0.78 at 8 / 16 s with 2, 0.79 / 0.79 with 3 and 0.88 / 0.88 with 4 (3 and 4
+        cache the same materials: their gap is the seeds' noise); Ward 0.1 cached 0.66-1.23,
+        Phong 100 0.53-0.85. Default 4.
     mc_rays_per_effort : float, default 16
         The least rays per pixel of the MC that takes the handed-over materials
         (round(this * effort)); with ``handover_time_share`` the first batch of them, whose
@@ -221,7 +221,7 @@ class SDRC:
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 2.0,
+                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 4.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
                  uncached_mc_rays_per_effort: float = 64.0,
