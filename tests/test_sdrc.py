@@ -9,8 +9,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pyclrender.cache.sdrc import (COST_PROBE_STRIDE, HANDOVER_MAX_FACTOR, SDRC, expand_pairs,
-                                   handover_rays, rank_within)
+from pyclrender.cache.sdrc import SDRC, expand_pairs, rank_within
+from pyclrender.cache.sdrc_handover import COST_PROBE_STRIDE, HANDOVER_MAX_FACTOR, handover_rays
 from pyclrender.cache.sdrc_cells import (CellTable, cell_resolution, lookup_device,
                                          octahedral_cell)
 from pyclrender.cache.sdrc_lobe import (derived_seed, glossy_pixels, probe_directions,
