@@ -15,7 +15,8 @@ from typing import Callable
 from .device import Runtime
 
 # Modules whose import registers their checks, in the order the table lists them.
-_MODULES = ("pyclrender.core.rng", "pyclrender.core.sampling", "pyclrender.core.brdf",
+_MODULES = ("pyclrender.core.rng", "pyclrender.core.sampling", "pyclrender.core.lattice",
+            "pyclrender.core.brdf",
             "pyclrender.core.sh", "pyclrender.accel.device_bvh",
             "pyclrender.integrators.checks", "pyclrender.compression.bounds",
             "pyclrender.compression.classify_device", "pyclrender.cache.sdrc_cells",

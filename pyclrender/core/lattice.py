@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from ..selfcheck import check
+
 MAX_POINTS = 1 << 16
 
 
@@ -74,3 +76,15 @@ def lattice_device(rt, n: int, j: np.ndarray, shift: np.ndarray, g: int | None =
                                               np.uint32(n), np.uint32(g), d_j, d_s, d_u)
     cl.enqueue_copy(rt.queue, out, d_u)
     return out
+
+
+@check("lattice: shifted rank-1 lattice vs numpy")
+def _check_lattice(rt) -> tuple:
+    """Largest wrapped difference between the kernel's and numpy's points (n = 96, random
+    indices and shifts)."""
+    g = np.random.default_rng(12)
+    m, n = (32, 96) if rt.oclgrind else (4096, 96)
+    j, shift = g.integers(0, n, m), g.random((m, 2)).astype(np.float32)
+    want = lattice_points(n)[j] + shift.astype(np.float64)
+    d = np.abs(lattice_device(rt, n, j, shift) - (want - np.floor(want)))
+    return float(np.max(np.minimum(d, 1.0 - d))), 2e-6
