@@ -10,10 +10,11 @@
  *
  * Per wave:
  *   sdrc_request  one work item per (wave pixel, lobe sample j): sample w_j (point j of the
- *                 pixel's shifted lattice, or an independent draw), find the up-facing records of the pixel; unless one of them
- *                 holds a full cell (K samples) for w_j, emit a request for a new sample in the
- *                 cell of the heaviest up-facing record (compacted with an atomic counter; the host
- *                 sorts by item id, so the order of the atomics does not matter);
+ *                 pixel's shifted lattice, or an independent draw), find the up-facing records
+ *                 of the pixel; unless one of them holds a full cell (K samples) for w_j, emit
+ *                 a request for a new sample in the cell of the heaviest up-facing record
+ *                 (compacted with an atomic counter; the host sorts by item id, so the order of
+ *                 the atomics does not matter);
  *   sdrc_cells_add scatter the wave's new samples into the table (one work item a slot);
  *                 It also keeps, per item, w_j, its weight and the slots it found, for:
  *   sdrc_shade    one work item per wave pixel: L~(w_j) = sum_k w_k mean_k(cell of w_j) / sum w_k
@@ -24,8 +25,8 @@
  *                 found slot stays valid unless the table was rebuilt: the host says which);
  *                 only pairs the request did not find are searched again.
  * Streams: lattice shifts (seed, pixel, PURPOSE_SDRC_SHIFT, 0), independent lobe samples (seed,
- * pixel, PURPOSE_SDRC_DIR, j), fallbacks (seed, pixel,
- * PURPOSE_SDRC_FALLBACK, j): results depend on the seed only, not on batch or work-group size. */
+ * pixel, PURPOSE_SDRC_DIR, j), fallbacks (seed, pixel, PURPOSE_SDRC_FALLBACK, j): results depend
+ * on the seed only, not on batch or work-group size. */
 #include "pathtrace.h"
 #include "lattice.h"
 
@@ -122,7 +123,8 @@ inline int sdrc_lobe_sample(const Material *m, frame_t f, float3 wo, float3 gn, 
 __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_PIXEL_PARAMS,
                            __global const float *cell_sum, __global const int *cell_count,
                            const int k_full, const uint lattice_g, const uint seed_lo,
-                           const uint seed_hi, __global int *n_out, __global int *out_item, __global int *out_rec,
+                           const uint seed_hi, __global int *n_out, __global int *out_item,
+                           __global int *out_rec,
                            __global uint *out_cell, __global float *out_dir,
                            const int max_pairs, __global float *item_dir,
                            __global float *item_wt, __global int *item_slot)

@@ -14,8 +14,9 @@ samples and look better than it is).
 The cache key is the scene's name and content digest, the resolution, the seed, the path depth and
 the code version (a hash of the programs a reference runs, ``glossy.cl`` and ``render.cl``, with
 every header they include): a change there invalidates every reference, a change to another
-method's kernels (``sdrc.cl``, ``shrc.cl``, ...) does not. A cached reference with enough samples is reused; one with fewer is extended
-(more samples of the same streams, so the result equals a fresh one with the larger count).
+method's kernels (``sdrc.cl``, ``shrc.cl``, ...) does not. A cached reference with enough
+samples is reused; one with fewer is extended (more samples of the same streams, so the result
+equals a fresh one with the larger count).
 """
 from __future__ import annotations
 

@@ -55,7 +55,8 @@ def lattice_points(n: int, shift=(0.0, 0.0), g: int | None = None) -> np.ndarray
     return p - np.floor(p)
 
 
-def lattice_device(rt, n: int, j: np.ndarray, shift: np.ndarray, g: int | None = None) -> np.ndarray:
+def lattice_device(rt, n: int, j: np.ndarray, shift: np.ndarray,
+                   g: int | None = None) -> np.ndarray:
     """The device's points j (m,) of the n-point lattice, each shifted by its shift (m, 2)
     (kernel ``lattice_batch`` of ``kernels/sampling.cl``, the routine SDRC and MC use); float32."""
     import pyopencl as cl
