@@ -49,8 +49,20 @@ def test_every_row_and_column_holds_one_point_whatever_the_shift(rng, n):
             assert sorted(cells) == list(range(n))
 
 
+def test_the_largest_mc_effort_gets_a_lattice(rng):
+    """1e5 rays a point (MC's largest effort) is within MAX_POINTS; its generator, from a strided
+    subset of candidates, still puts one point in every row and column."""
+    n = 100_000
+    g = lattice_generator(n)
+    assert math.gcd(g, n) == 1 and 1 < g < n
+    p = lattice_points(n, (0.3, 0.7))
+    for axis, s in ((0, 0.3), (1, 0.7)):
+        cells = np.floor((p[:, axis] - s) * n + 0.5).astype(int) % n
+        assert len(np.unique(cells)) == n
+
+
 def test_bad_sizes_are_refused():
-    for n in (0, -3, 1 << 17):
+    for n in (0, -3, (1 << 17) + 1):
         with pytest.raises(ValueError, match="lattice size"):
             lattice_generator(n)
 

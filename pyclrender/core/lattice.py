@@ -13,25 +13,34 @@ points (by that measure it matches or beats the Fibonacci lattice where n is a F
 from __future__ import annotations
 
 import functools
-import math
 
 import numpy as np
+import pyopencl as cl
 
 from ..selfcheck import check
 
-MAX_POINTS = 1 << 16
+# MC's largest effort (1e5 rays a point) fits; the search looks at every coprime generator while
+# that costs at most SEARCH_BUDGET distance evaluations (n <= ~5,800: every SDRC and usual MC
+# size), and at an evenly strided subset of them beyond, so that a huge n costs about a second.
+MAX_POINTS = 1 << 17
+SEARCH_BUDGET = 1 << 24
 
 
 @functools.lru_cache(maxsize=64)
 def lattice_generator(n: int) -> int:
     """The generator g in [1, n) coprime with n whose lattice's smallest wrapped distance between
-    two points is largest (ties: the smallest g); 1 for n <= 2."""
+    two points is largest (ties: the smallest g), among at most SEARCH_BUDGET // n candidates;
+    1 for n <= 2."""
     n = int(n)
     if not 1 <= n <= MAX_POINTS:
         raise ValueError(f"lattice size must be in [1, {MAX_POINTS}], got {n}")
     if n <= 2:
         return 1
-    g = np.array([c for c in range(1, n // 2 + 1) if math.gcd(c, n) == 1], np.int64)
+    g = np.arange(1, n // 2 + 1, dtype=np.int64)
+    g = g[np.gcd(g, n) == 1]        # g and n - g give mirrored lattices: half the range will do
+    most = max(1, SEARCH_BUDGET // n)
+    if len(g) > most:
+        g = g[np.linspace(0, len(g) - 1, most).astype(np.int64)]
     j = np.arange(1, n, dtype=np.int64)
     best_g, best_d = 1, -1.0
     for chunk in np.array_split(g, max(1, len(g) * n // (1 << 22))):
@@ -59,8 +68,6 @@ def lattice_device(rt, n: int, j: np.ndarray, shift: np.ndarray,
                    g: int | None = None) -> np.ndarray:
     """The device's points j (m,) of the n-point lattice, each shifted by its shift (m, 2)
     (kernel ``lattice_batch`` of ``kernels/sampling.cl``, the routine SDRC and MC use); float32."""
-    import pyopencl as cl
-
     g = lattice_generator(n) if g is None else int(g)
     j = np.ascontiguousarray(j, np.uint32)
     shift = np.ascontiguousarray(shift, np.float32).reshape(len(j), 2)
