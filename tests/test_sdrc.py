@@ -372,15 +372,16 @@ def test_shading_with_the_request_kernels_slots_equals_searching_them_again(rt, 
         pytest.skip("four estimates are too slow on Oclgrind; "
                     "test_sdrc_is_deterministic_on_every_device runs these kernels there")
     from pyclrender.cache import sdrc as sdrc_module
+    from pyclrender.cache import sdrc_waves
     scene = load_scene("gloss-ladder").with_resolution(32, 16)
     ds = DeviceScene(rt, scene)
     g = compute_gbuffer(ds)
     m = SDRC(**CACHE_ONLY)
     for slots in (1 << 14, 16):
         monkeypatch.setattr(sdrc_module, "INITIAL_TABLE_SLOTS", slots)
-        monkeypatch.setattr(sdrc_module, "REUSE_REQUEST_SLOTS", True)
+        monkeypatch.setattr(sdrc_waves, "REUSE_REQUEST_SLOTS", True)
         a = m.estimate(ds, g, 0.5, seed=3)
-        monkeypatch.setattr(sdrc_module, "REUSE_REQUEST_SLOTS", False)
+        monkeypatch.setattr(sdrc_waves, "REUSE_REQUEST_SLOTS", False)
         b = m.estimate(ds, g, 0.5, seed=3)
         assert a.parameters["lookups"] > 0 and a.parameters["cells"] > 0
         np.testing.assert_array_equal(a.image, b.image)
