@@ -12,8 +12,9 @@ import pyopencl as cl
 import pytest
 
 from pyclrender.animation.entries import ShadeInputs, haar_light_device, shade_device, shade_numpy
-from pyclrender.animation.haar import (basis_at, default_coefficients, haar_rows, largest,
-                                       padded_length, residual_numpy)
+from pyclrender.animation.haar import (RMAX, basis_at, default_coefficients, dequantize,
+                                       haar_rows, largest, padded_length, quantize,
+                                       residual_numpy)
 from pyclrender.animation.lights import parse_light
 from pyclrender.animation.precompute import Settings, precompute_animation
 from pyclrender.animation.rows_device import RowKernels
@@ -25,7 +26,8 @@ from pyclrender.scene import load_scene
 def test_padded_length_and_default_count():
     assert [padded_length(n) for n in (1, 2, 3, 96, 128, 129, 4096)] == \
         [1, 2, 4, 128, 128, 256, 4096]
-    assert default_coefficients(4096) == 64 and default_coefficients(96) == 16
+    assert default_coefficients(4096) == 256 and default_coefficients(512) == 64 and \
+        default_coefficients(96) == 16 and default_coefficients(1 << 16) == 256
 
 
 def test_transform_is_orthonormal_and_its_basis_is_the_documented_layout(rng):
@@ -67,9 +69,12 @@ def up(rt, a):
                      hostbuf=np.ascontiguousarray(a))
 
 
-@pytest.mark.parametrize("N", [100, 128])        # padded and not
-def test_residual_kernel_equals_numpy(rt, rng, N):
+@pytest.mark.parametrize("N, most", [(100, False), (128, False), (1000, True)],
+                         ids=["padded", "unpadded", "rmax"])
+def test_residual_kernel_equals_numpy(rt, rng, N, most):
     n, C, K, m = (6, 2, 3, 8) if rt.oclgrind else (300, 5, 6, 16)
+    if most:                                 # the kernel's largest heap (PoCL; Oclgrind: 32)
+        n, m = (3, 32) if rt.oclgrind else (100, RMAX)
     G = rng.uniform(0, 2, (n, N)).astype(np.float32)
     x = rng.uniform(0, 1, (n, N)).astype(np.float32)
     x[:, N // 3: N // 2] = 0                                  # a shadow: a local residual
@@ -214,5 +219,41 @@ def test_the_near_light_fall_back_corrects_from_the_model_with_its_residual(pocl
     stored = st.load("rows_00000.npy")[rows][:, cols].astype(np.float64)
     got = np.stack([hot["cols"][j] for j in cols], axis=1)
     scale = np.abs(exact).max()
-    np.testing.assert_allclose(got, exact - stored, atol=1e-5 * scale)
+    # the residual is stored in half floats over a scale a row (11 significant bits)
+    np.testing.assert_allclose(got, exact - stored, atol=1e-4 * scale)
     assert np.abs(exact - stored).max() > 1e-3 * scale      # the fall-back has work to do
+
+
+def test_half_float_residual_keeps_eleven_bits_of_each_rows_largest(rng):
+    val = rng.normal(size=(50, 40)).astype(np.float32) * \
+        np.exp(rng.uniform(-20, 5, 50))[:, None].astype(np.float32)       # rows of any size
+    val[3] = 0
+    half, scale = quantize(val)
+    assert half.dtype == np.float16 and scale.dtype == np.float32 and (scale > 0).all()
+    back = dequantize(half, scale)
+    top = np.abs(val).max(axis=1, keepdims=True)
+    assert np.all(np.abs(back - val) <= 2.0 ** -11 * top + 1e-30)
+    assert not back[3].any()
+    assert np.array_equal(np.abs(back).max(axis=1), top[:, 0])          # the largest exact
+
+
+def test_a_version_2_file_with_float32_values_relights_as_version_3(pocl, tmp_path):
+    import json
+
+    from pyclrender.animation.storage import DTIStore
+    scene = load_scene("cornell-animated")
+    lights = [parse_light(LIGHTS[0])]
+    path = tmp_path / "v.dti"
+    precompute_animation(pocl, scene, path, Settings([0], W, H, N, explore=0.1),
+                         source="cornell-animated")
+    st = DTIStore.open(path)
+    assert st.meta["version"] == 3 and st.load("rval_00000.npy").dtype == np.float16
+    want = DTISession(pocl, path, scene=scene).frame(0, lights)["indirect"]
+    ridx, rval = st.residual(0)
+    np.save(path / "rval_00000.npy", rval)                  # as version 2 wrote it
+    (path / "rscale_00000.npy").unlink()
+    meta = json.loads((path / "meta.json").read_text())
+    meta["version"] = 2
+    (path / "meta.json").write_text(json.dumps(meta))
+    got = DTISession(pocl, path, scene=scene).frame(0, lights)["indirect"]
+    np.testing.assert_array_equal(got, want)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-RMAX = 128                # DTI_REC_RMAX of kernels/dti_reconstruct.cl
+RMAX = 256                # DTI_REC_RMAX of kernels/dti_reconstruct.cl
 MAX_GATHERS = 1 << 16     # indices are stored as uint16
 
 
@@ -31,10 +31,27 @@ def padded_length(n: int) -> int:
 
 
 def default_coefficients(n_gathers: int) -> int:
-    """Residual coefficients a row: 64, at most an eighth of the padded row (cornell-animated 320
-    x 180, 4,096 gathers: 32 -> 3.6 %, 64 -> 3.2 %, 128 -> 3.0 % against the dense tensor; the
-    storage is 6 bytes a coefficient)."""
-    return int(min(64, max(1, padded_length(n_gathers) // 8)))
+    """Residual coefficients a row: 256, at most an eighth of the padded row. Measured on
+    cornell-animated 320 x 180, 4,096 gathers, against the dense tensor: 4 frames, 32 -> 3.6 %,
+    64 -> 3.2 %, 128 -> 3.0 %; 24 frames (explore 4 %, two waves), 64 / 128 / 192 / 256 ->
+    2.15 / 1.74 / 1.63 / 1.58 %, flicker 2.59 / 2.09 / 1.96 / 1.90 %. The storage is 4 bytes a
+    coefficient (:func:`quantize`)."""
+    return int(min(RMAX, max(1, padded_length(n_gathers) // 8)))
+
+
+def quantize(val: np.ndarray) -> tuple:
+    """(half (P, m) float16, scale (P,) float32): each row's coefficients over its largest
+    magnitude, so a value keeps 11 significant bits relative to its row's largest (a stored
+    coefficient costs 4 bytes with its uint16 index instead of 6)."""
+    val = np.asarray(val, np.float32)
+    scale = np.abs(val).max(axis=1) if val.shape[1] else np.zeros(len(val), np.float32)
+    scale = np.where(scale > 0, scale, 1.0).astype(np.float32)
+    return (val / scale[:, None]).astype(np.float16), scale
+
+
+def dequantize(half: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """float32 (P, m) coefficients of :func:`quantize`'s output."""
+    return np.asarray(half, np.float32) * np.asarray(scale, np.float32)[:, None]
 
 
 def haar_rows(X: np.ndarray, Nh: int) -> np.ndarray:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from typing import Optional
 
 import numpy as np
 import pyopencl as cl
@@ -137,8 +136,9 @@ class DTISession:
             if coef.shape[1] == 0:
                 coef = np.zeros((len(labels), 1), np.float32)
         if self.n_res:
-            ridx = np.ascontiguousarray(self.store.load(f"ridx_{t:05d}.npy"), np.uint16)
-            rval = np.ascontiguousarray(self.store.load(f"rval_{t:05d}.npy"), np.float32)
+            ridx, rval = self.store.residual(t)
+            ridx = np.ascontiguousarray(ridx, np.uint16)
+            rval = np.ascontiguousarray(rval, np.float32)
             if ridx.shape != (len(labels), self.n_res) or rval.shape != ridx.shape:
                 raise DTIFileError(f"{self.store.path}: ridx_{t:05d}.npy / rval_{t:05d}.npy have "
                                    f"shapes {ridx.shape} / {rval.shape}, expected "
@@ -207,8 +207,8 @@ class DTISession:
                    "coef": self.store.load(f"coef_{t:05d}.npy")[rows].astype(np.float64),
                    "colour": self.store.load(f"colour_{t:05d}.npy")[rows].astype(np.float64)}
             if self.n_res:
-                hot["ridx"] = self.store.load(f"ridx_{t:05d}.npy")[rows]
-                hot["rval"] = self.store.load(f"rval_{t:05d}.npy")[rows].astype(np.float64)
+                ridx, rval = self.store.residual(t)
+                hot["ridx"], hot["rval"] = ridx[rows], rval[rows].astype(np.float64)
             self._hot[t] = hot
             while len(self._hot) > self._hot_frames_kept:
                 self._hot.popitem(last=False)

@@ -7,15 +7,20 @@ and, being deterministic, ends bit-identical to an uninterrupted one. The folder
 
 - ``gathers.npz``: tri, bary, weight (object space, the same in every frame)
 - ``views_F.npy``: VIEW_DTYPE (H * W,) deep framebuffer of frame F
-- ``explored_F.npz``: rows (explored view samples), V (packed bits of their full rows)
+- ``explore_scores.npy``, ``wave1plan_F.npy``: the explore step's scores (frames x pixels in
+  Morton order) and its first wave's rows; ``wave1_F.npz``: those rows' V until frame F's
+  ``explored_F.npz`` is written
+- ``plan_F.npy``, ``explored_F.npz``: rows (explored view samples, both waves), V (packed bits
+  of their full rows)
 - ``vmodel.npz``: the V subspaces (LPCA means and components) and the explored rows' labels
 - ``sample_F.npy``: T rows of the run-time model's fitting sample (deleted once it is fitted)
 - ``tbasis.npy``, ``tmodel.npz``: (C, K + 1, N) run-time T bases, mean first; the sample rows'
   features and labels (each row's candidate clusters)
 - ``labels_F.npy``, ``coef_F.npy``, ``colour_F.npy``: run-time cluster, coefficients and rgb
-  factor of each view sample; ``ridx_F.npy`` (uint16), ``rval_F.npy`` (float32) (P, m): each
-  view sample's largest Haar coefficients of what the run-time model misses (:mod:`.haar`;
-  format version 2, absent in version 1); ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the
+  factor of each view sample; ``ridx_F.npy`` (uint16), ``rval_F.npy`` (P, m): each view
+  sample's largest Haar coefficients of what the run-time model misses (:mod:`.haar`; absent in
+  format version 1; float32 in version 2; from version 3 float16 over ``rscale_F.npy``, float32
+  (P,), each row's scale: :meth:`DTIStore.residual` reads either); ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the
   reconstructed T rows before run-time compression
 """
 from __future__ import annotations
@@ -29,8 +34,10 @@ import numpy as np
 from ..imageio.atomic import atomic_path, write_json
 
 FORMAT = "pyclrender-dti"
-VERSION = 2        # 2: the run-time model's sparse Haar residual (ridx_F, rval_F)
-READABLE = (1, 2)
+# 2: the run-time model's sparse Haar residual (ridx_F, rval_F); 3: its values in half floats
+# with a scale a row (rscale_F)
+VERSION = 3
+READABLE = (1, 2, 3)
 
 
 class DTIFileError(ValueError):
@@ -123,6 +130,16 @@ class DTIStore:
         if not p.is_file():
             raise DTIFileError(f"{self.path}: missing {name}")
         return np.load(p, mmap_mode="r" if mmap else None)
+
+    def residual(self, t: int) -> tuple:
+        """(ridx uint16 (P, m), rval float32 (P, m)) of frame ``t``'s sparse Haar residual, in
+        whichever format version wrote it (2: float32 values; 3: half floats and a row scale)."""
+        from .haar import dequantize
+
+        ridx, rval = self.load(f"ridx_{t:05d}.npy"), self.load(f"rval_{t:05d}.npy")
+        if self.meta.get("version", VERSION) >= 3:
+            rval = dequantize(rval, self.load(f"rscale_{t:05d}.npy"))
+        return ridx, np.asarray(rval, np.float32)
 
     def load_npz(self, name: str) -> dict:
         p = self.file(name)
