@@ -10,8 +10,10 @@
  *                    with offset off2[b]; W = G_j^2 / (s p_j) / sum G^2 for the fit
  *   dti_rec_fit      x = clip(prior + a U_c, 0, 1) with a the k x k weighted ridge fit to the
  *                    computed entries (Cholesky), prior_j = sum_q w_bq Vexp[idx_bq, j]; computed
- *                    entries kept exactly; err = G-weighted rms error at the held-out entries,
- *                    which are then kept exactly too
+ *                    entries kept exactly; err = G-weighted rms error at the held-out entries;
+ *                    with refit, a is then fitted again to every traced entry (held-out ones
+ *                    weighted G_j^2 live / sum G^2, the two samples mixed s : h) and x made
+ *                    again; the held-out entries are kept exactly too
  *   dti_rec_put      x[at[r], :] = V[r, :] (explored rows, rows that fell back to full tracing)
  *   dti_rec_take     T[r, :] = G[at[r], :] x[at[r], :] (rows the host needs: the T-model sample)
  *   dti_rec_project  per row: the best of n_cand candidate clusters of the run-time bases
@@ -24,7 +26,7 @@
 
 #define DTI_REC_KMAX 16     /* V-model components (host checks) */
 #define DTI_REC_TKMAX 32    /* run-time components (host checks) */
-#define DTI_REC_RMAX 128    /* residual coefficients a row (host checks) */
+#define DTI_REC_RMAX 256    /* residual coefficients a row (host checks) */
 
 __kernel void dti_rec_choose(const uint n, const uint N, const uint s, const uint h,
                              const float mix, __global const float *G,
@@ -101,43 +103,20 @@ __kernel void dti_rec_choose(const uint n, const uint N, const uint s, const uin
     }
 }
 
-__kernel void dti_rec_fit(const uint n, const uint N, const uint k, const uint s, const uint h,
-                          const uint nb, const float ridge, __global const float *G,
-                          __global const uchar *vexp, __global const int *nbr,
-                          __global const float *nbw, __global const int *lab,
-                          __global const float *comps, __global const int *cols,
-                          __global const uchar *use, __global const uchar *vals,
-                          __global const float *W, __global float *x_out,
-                          __global float *err_out)
+/* a += w U[:, j] r and the lower triangle of A += w U[:, j] U[:, j]^T */
+static void rec_accumulate(const uint k, const uint N, __global const float *U, const uint j,
+                           const float w, const float r, float *A, float *rhs)
 {
-    const uint b = get_global_id(0);
-    if (b >= n) return;
-    const uint S = s + h;
-    __global const int *c = cols + (size_t)b * S;
-    __global const uchar *u = use + (size_t)b * S;
-    __global const uchar *v = vals + (size_t)b * S;
-    __global const float *w = W + (size_t)b * s;
-    __global const int *q = nbr + (size_t)b * nb;
-    __global const float *qw = nbw + (size_t)b * nb;
-    __global const float *U = comps + (size_t)lab[b] * k * N;
-    float A[DTI_REC_KMAX * DTI_REC_KMAX], rhs[DTI_REC_KMAX];
     for (uint a = 0; a < k; ++a) {
-        rhs[a] = 0.0f;
-        for (uint e = 0; e < k; ++e) A[a * k + e] = a == e ? ridge : 0.0f;
+        const float ua = w * U[(size_t)a * N + j];
+        rhs[a] += ua * r;
+        for (uint e = 0; e <= a; ++e) A[a * k + e] += ua * U[(size_t)e * N + j];
     }
-    for (uint m = 0; m < s; ++m) {
-        if (!u[m] || !(w[m] > 0.0f)) continue;
-        const uint j = (uint)c[m];
-        float prior = 0.0f;
-        for (uint t = 0; t < nb; ++t) prior += qw[t] * (float)vexp[(size_t)q[t] * N + j];
-        const float r = (float)v[m] - prior;
-        for (uint a = 0; a < k; ++a) {
-            const float ua = w[m] * U[(size_t)a * N + j];
-            rhs[a] += ua * r;
-            for (uint e = 0; e <= a; ++e) A[a * k + e] += ua * U[(size_t)e * N + j];
-        }
-    }
-    /* Cholesky A = L L^T in place (lower triangle), then two triangular solves */
+}
+
+/* rhs := A^-1 rhs by Cholesky A = L L^T in place (lower triangle), then two triangular solves */
+static void rec_solve(const uint k, float *A, float *rhs)
+{
     for (uint a = 0; a < k; ++a) {
         for (uint e = 0; e <= a; ++e) {
             float sum = A[a * k + e];
@@ -156,32 +135,106 @@ __kernel void dti_rec_fit(const uint n, const uint N, const uint k, const uint s
         for (uint f = (uint)a + 1; f < k; ++f) sum -= A[f * k + a] * rhs[f];
         rhs[a] = sum / A[a * k + a];
     }
-    __global float *x = x_out + (size_t)b * N;
+}
+
+/* x = clip(prior + coef U, 0, 1) over the whole row */
+static void rec_row(const uint k, const uint N, const uint nb, __global const uchar *vexp,
+                    __global const int *q, __global const float *qw, __global const float *U,
+                    const float *coef, __global float *x)
+{
     uint j = 0;
     for (; j + 4 <= N; j += 4) {         /* 4 columns at a time: contiguous loads per row */
         float4 val = (float4)(0.0f);
         for (uint t = 0; t < nb; ++t)
             val += qw[t] * convert_float4(vload4(0, vexp + (size_t)q[t] * N + j));
-        for (uint a = 0; a < k; ++a) val += rhs[a] * vload4(0, U + (size_t)a * N + j);
+        for (uint a = 0; a < k; ++a) val += coef[a] * vload4(0, U + (size_t)a * N + j);
         vstore4(clamp(val, 0.0f, 1.0f), 0, x + j);
     }
     for (; j < N; ++j) {
         float val = 0.0f;
         for (uint t = 0; t < nb; ++t) val += qw[t] * (float)vexp[(size_t)q[t] * N + j];
-        for (uint a = 0; a < k; ++a) val += rhs[a] * U[(size_t)a * N + j];
+        for (uint a = 0; a < k; ++a) val += coef[a] * U[(size_t)a * N + j];
         x[j] = clamp(val, 0.0f, 1.0f);
     }
-    for (uint m = 0; m < s; ++m)
-        if (u[m]) x[c[m]] = (float)v[m];
+}
+
+static float rec_prior(const uint N, const uint nb, __global const uchar *vexp,
+                       __global const int *q, __global const float *qw, const uint j)
+{
+    float prior = 0.0f;
+    for (uint t = 0; t < nb; ++t) prior += qw[t] * (float)vexp[(size_t)q[t] * N + j];
+    return prior;
+}
+
+__kernel void dti_rec_fit(const uint n, const uint N, const uint k, const uint s, const uint h,
+                          const uint nb, const float ridge, const uint refit,
+                          __global const float *G,
+                          __global const uchar *vexp, __global const int *nbr,
+                          __global const float *nbw, __global const int *lab,
+                          __global const float *comps, __global const int *cols,
+                          __global const uchar *use, __global const uchar *vals,
+                          __global const float *W, __global float *x_out,
+                          __global float *err_out)
+{
+    const uint b = get_global_id(0);
+    if (b >= n) return;
+    const uint S = s + h;
+    __global const int *c = cols + (size_t)b * S;
+    __global const uchar *u = use + (size_t)b * S;
+    __global const uchar *v = vals + (size_t)b * S;
+    __global const float *w = W + (size_t)b * s;
+    __global const int *q = nbr + (size_t)b * nb;
+    __global const float *qw = nbw + (size_t)b * nb;
+    __global const float *U = comps + (size_t)lab[b] * k * N;
     __global const float *g = G + (size_t)b * N;
-    float num = 0.0f, den = 0.0f;
-    for (uint m = s; m < S; ++m) {
-        if (!u[m]) continue;
-        const float gj = g[c[m]], d = x[c[m]] - (float)v[m];
-        num += gj * gj * d * d;
-        den += gj * gj;
+    __global float *x = x_out + (size_t)b * N;
+    float A[DTI_REC_KMAX * DTI_REC_KMAX], rhs[DTI_REC_KMAX];
+    for (uint pass = 0; pass < (refit ? 2u : 1u); ++pass) {
+        /* pass 0: the computed entries alone (the held-out check's fit); pass 1: every traced
+         * entry, as the mixture (s W + h W_h) / S of the two samples' importance weights */
+        for (uint a = 0; a < k; ++a) {
+            rhs[a] = 0.0f;
+            for (uint e = 0; e < k; ++e) A[a * k + e] = a == e ? ridge : 0.0f;
+        }
+        const float ws = pass ? (float)s / (float)S : 1.0f;
+        for (uint m = 0; m < s; ++m) {
+            if (!u[m] || !(w[m] > 0.0f)) continue;
+            const uint j = (uint)c[m];
+            rec_accumulate(k, N, U, j, ws * w[m], (float)v[m] - rec_prior(N, nb, vexp, q, qw, j),
+                           A, rhs);
+        }
+        if (pass) {
+            float sum_g2 = 0.0f;
+            int live = 0;
+            for (uint j = 0; j < N; ++j)
+                if (g[j] > 0.0f) {
+                    sum_g2 += g[j] * g[j];
+                    ++live;
+                }
+            /* uniform over live columns: W_h = G_j^2 live / (h sum G^2) */
+            const float wh = (float)live / ((float)S * fmax(sum_g2, 1e-30f));
+            for (uint m = s; m < S; ++m) {
+                if (!u[m]) continue;
+                const uint j = (uint)c[m];
+                rec_accumulate(k, N, U, j, wh * g[j] * g[j],
+                               (float)v[m] - rec_prior(N, nb, vexp, q, qw, j), A, rhs);
+            }
+        }
+        rec_solve(k, A, rhs);
+        rec_row(k, N, nb, vexp, q, qw, U, rhs, x);
+        for (uint m = 0; m < s; ++m)
+            if (u[m]) x[c[m]] = (float)v[m];
+        if (pass == 0) {
+            float num = 0.0f, den = 0.0f;
+            for (uint m = s; m < S; ++m) {
+                if (!u[m]) continue;
+                const float gj = g[c[m]], d = x[c[m]] - (float)v[m];
+                num += gj * gj * d * d;
+                den += gj * gj;
+            }
+            err_out[b] = den > 0.0f ? sqrt(num / den) : 0.0f;
+        }
     }
-    err_out[b] = den > 0.0f ? sqrt(num / den) : 0.0f;
     for (uint m = s; m < S; ++m)
         if (u[m]) x[c[m]] = (float)v[m];
 }

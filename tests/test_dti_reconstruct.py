@@ -5,6 +5,7 @@ import numpy as np
 
 from pyclrender.animation.reconstruct import (fit_rows, heldout_error, leverage,
                                               sampling_probability, systematic)
+from pyclrender.animation.rows_device import choose_numpy, fit_numpy
 from pyclrender.compression.pca import principal_subspace
 
 
@@ -86,3 +87,30 @@ def test_heldout_check_flags_rows_outside_the_subspace(rng):
     hc, hok = systematic(np.full(test.shape, 1.0 / N), 16, rng.uniform(size=len(test)))
     err = heldout_error(x, hc, np.take_along_axis(test, hc, 1), np.ones_like(test), hok)
     assert err[bad].min() > 3 * err[~bad].max()
+
+
+def test_refitting_to_the_heldout_entries_lowers_the_error(rng):
+    # Rows in a planted subspace, seen through noisy entries: once the held-out entries have
+    # given the check, fitting them too (more entries a coefficient) brings the rows closer.
+    N, k, B, s, h = 256, 6, 400, 18, 8
+    t = np.linspace(0, 1, N)
+    modes = np.stack([np.sin((i + 1) * np.pi * t) for i in range(k)])
+    U = np.linalg.qr(modes.T)[0].T[None]                                  # (1, k, N)
+    mean = np.full(N, 0.5)
+    clean = mean + (0.15 * rng.normal(size=(B, k))) @ U[0]
+    noisy = np.clip(clean + 0.2 * rng.normal(size=clean.shape), 0, 1)
+    G = rng.uniform(0.5, 1.5, (B, N))
+    ch = choose_numpy(G, np.broadcast_to(leverage(U)[0], (B, N)), rng.uniform(size=B),
+                      rng.uniform(size=B), s, h, 0.5)
+    vals = np.take_along_axis(noisy, ch["cols"], 1)
+    args = (G, mean[None], np.zeros((B, 1), int), np.ones((B, 1)), np.zeros(B, int), U,
+            ch["cols"], ch["use"], vals, ch["W"], s, 1e-4)
+    x0, e0 = fit_numpy(*args, refit=False)
+    x1, e1 = fit_numpy(*args, refit=True)
+    np.testing.assert_array_equal(e0, e1)                  # the check is the first fit's
+
+    def off(x):                          # error away from the traced entries (kept exactly)
+        m = np.ones((B, N), bool)
+        np.put_along_axis(m, ch["cols"], False, 1)
+        return np.sqrt(np.mean(((x - clean) ** 2)[m]))
+    assert off(x1) < 0.92 * off(x0), (off(x1), off(x0))

@@ -86,6 +86,14 @@ def test_choice_trace_fit_and_projection_equal_numpy(rt, rng):
     np.testing.assert_allclose(x, xr, atol=2e-4)
     np.testing.assert_allclose(err, er, atol=2e-4)
     assert 0 < x.mean() < 1 and (er > 0).any()
+    # without the refit to the held-out entries: the same check, other rows
+    d_x0, err0 = rk.fit(d_g, nbr, nbw, ch, d_v, B, s, h, ridge, refit=False)
+    x0 = read(rt, d_x0, (B, N), np.float32)
+    xr0, er0 = fit_numpy(G, vexp, nbr, nbw, lab, comps, got["cols"], got["use"], vals,
+                         got["W"], s, ridge, refit=False)
+    np.testing.assert_allclose(x0, xr0, atol=2e-4)
+    np.testing.assert_allclose(err0, err, atol=2e-4)
+    assert np.abs(x0 - x).max() > 1e-2
     # row moves: explored / fallen-back rows in, T rows out
     at = np.arange(0, B, 3).astype(np.int32)
     V = (rng.uniform(size=(len(at), N)) < 0.5).astype(np.uint8)

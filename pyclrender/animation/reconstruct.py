@@ -12,7 +12,9 @@ interpolation of its nearest explored rows):
 - x = clip(x0 + U_c^T a, 0, 1), the computed entries kept exactly;
 - held-out entries (chosen uniformly, not used in the fit) give the row's check: the G-weighted
   rms visibility error sqrt(sum G^2 (x - V)^2 / sum G^2) over them; rows above the threshold are
-  computed in full instead.
+  computed in full instead;
+- a row that passes is fitted again to every traced entry, the held-out ones too (the two
+  samples' importance weights mixed s : h), so no traced entry is spent on the check alone.
 
 Everything here is numpy on blocks of rows (no Python loop over rows or clusters).
 """

@@ -94,14 +94,16 @@ class RowKernels:
         return out
 
     def fit(self, d_g, nbr: np.ndarray, nbw: np.ndarray, ch: dict, d_vals, n: int, s: int,
-            h: int, ridge: float) -> tuple:
-        """(d_x float32 (n, N) on the device, err (n,) on the host) of a block."""
+            h: int, ridge: float, refit: bool = True) -> tuple:
+        """(d_x float32 (n, N) on the device, err (n,) on the host) of a block; ``refit``: the
+        rows fitted again to the held-out entries too, once they have given the check."""
         nb = nbr.shape[1]
         d_x = self.rows_buffer(n)
         d_err = self._slot("err", 4 * n)
         launch(self.rt, self._k("dti_rec_fit"), n, np.uint32(n), np.uint32(self.N),
                np.uint32(self.k), np.uint32(s), np.uint32(h), np.uint32(nb), np.float32(ridge),
-               d_g, self.d_vexp, self._in("nbr", nbr, np.int32), self._in("nbw", nbw, np.float32),
+               np.uint32(bool(refit)), d_g, self.d_vexp, self._in("nbr", nbr, np.int32),
+               self._in("nbw", nbw, np.float32),
                ch["lab"], self.d_comps, ch["cols"], ch["use"], d_vals, ch["W"], d_x, d_err)
         err = np.empty(n, np.float32)
         if n:
@@ -194,18 +196,33 @@ def choose_numpy(G: np.ndarray, lev_rows: np.ndarray, off1, off2, s: int, h: int
 
 
 def fit_numpy(G, vexp, nbr, nbw, lab, comps, cols, use, vals, W, s: int,
-              ridge: float) -> tuple:
+              ridge: float, refit: bool = True) -> tuple:
     """dti_rec_fit's reference (float64): (x (n, N), err (n,))."""
+    G = np.asarray(G, np.float64)
     prior = np.einsum("bq,bqn->bn", nbw, np.asarray(vexp, np.float64)[nbr])
     vals = np.where(use, vals, 0).astype(np.float64)
     c, hc, ok, hok = cols[:, :s], cols[:, s:], use[:, :s], use[:, s:]
-    x = fit_rows(prior, np.asarray(comps, np.float64)[lab], c, vals[:, :s], W, ridge)
-    np.clip(x, 0.0, 1.0, out=x)
-    # computed entries kept exactly (only the valid ones: put_along_axis with a repeated column
-    # would let the repeat's stale value overwrite the kept one)
-    bi, mi = np.nonzero(ok)
-    x[bi, c[bi, mi]] = vals[:, :s][bi, mi]
-    err = heldout_error(x, hc, vals[:, s:], np.asarray(G, np.float64), hok)
+    basis = np.asarray(comps, np.float64)[lab]
+
+    def fitted(cc, vv, ww):
+        x = fit_rows(prior, basis, cc, vv, ww, ridge)
+        np.clip(x, 0.0, 1.0, out=x)
+        # computed entries kept exactly (only the valid ones: put_along_axis with a repeated
+        # column would let the repeat's stale value overwrite the kept one)
+        bi, mi = np.nonzero(ok)
+        x[bi, c[bi, mi]] = vals[:, :s][bi, mi]
+        return x
+
+    x = fitted(c, vals[:, :s], W)
+    err = heldout_error(x, hc, vals[:, s:], G, hok)
+    if refit:
+        # every traced entry, the two samples' importance weights mixed s : h (the held-out
+        # sample is uniform over the live columns)
+        S = cols.shape[1]
+        live = (G > 0).sum(axis=1, keepdims=True)
+        norm = np.maximum((G * G).sum(axis=1, keepdims=True), 1e-30)
+        wh = np.where(hok, np.take_along_axis(G, hc, 1) ** 2 * live / (S * norm), 0.0)
+        x = fitted(cols, vals, np.concatenate([W * s / S, wh], axis=1))
     bi, mi = np.nonzero(hok)
     x[bi, hc[bi, mi]] = vals[:, s:][bi, mi]
     return x, err
