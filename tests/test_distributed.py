@@ -213,10 +213,13 @@ def test_animation_tensor_on_two_workers_writes_the_single_process_arrays(cluste
                                  executor=ex)
     finally:
         rt.close()
-    plan = {t: a.load(f"plan_{t:05d}.npy") for t in settings["frames"]}
-    n_blocks = len(frame_blocks(plan, settings["frames"], cluster.n_workers))
-    assert n_blocks >= 3 * len(settings["frames"])      # several blocks of rows a frame
-    assert seen[-1] == (n_blocks, n_blocks)
+    # the explore step's two waves, each farmed out in blocks
+    wave1 = {t: a.load(f"wave1plan_{t:05d}.npy") for t in settings["frames"]}
+    wave2 = {t: np.setdiff1d(a.load(f"plan_{t:05d}.npy"), wave1[t]).astype(np.int32)
+             for t in settings["frames"]}
+    n1, n2 = (len(frame_blocks(p, settings["frames"], cluster.n_workers)) for p in (wave1, wave2))
+    assert min(n1, n2) >= 3 * len(settings["frames"])   # several blocks of rows a frame
+    assert (n1, n1) in seen and seen[-1] == (n1 + n2, n1 + n2)      # counted over the run
     assert a.meta["summary"]["rays"] == b.meta["summary"]["rays"]
     names = sorted(p.name for p in a.path.iterdir() if p.suffix in (".npy", ".npz"))
     assert names == sorted(p.name for p in b.path.iterdir() if p.suffix in (".npy", ".npz"))

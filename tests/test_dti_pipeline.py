@@ -89,17 +89,20 @@ def test_identical_frames_give_identical_output(pocl, tmp_path):
     assert not np.array_equal(s.frame(9, lights)["beauty"], ref)
 
 
-def test_an_interrupted_precompute_resumes_bit_identically(pocl, tmp_path):
-    full, _ = run(pocl, tmp_path, name="full", explore=0.05)
+@pytest.mark.parametrize("where", [("explore", 0.3), ("explore", 0.8), ("reconstruct", 0.4)],
+                         ids=["first-wave", "second-wave", "reconstruct"])
+def test_an_interrupted_precompute_resumes_bit_identically(pocl, tmp_path, where):
+    full, _ = run(pocl, tmp_path, name="full", explore=0.15)   # both waves non-empty
+    assert full.meta["explore_budget"] > 16 * 3           # more than the first wave's floor
 
     class Stop(Exception):
         pass
 
     def stop(stage, frac):
-        if stage == "reconstruct" and frac > 0.4:
+        if stage == where[0] and frac > where[1]:
             raise Stop
     scene = load_scene("cornell-animated")
-    settings = Settings([0, 11, 23], W, H, N, explore=0.05)
+    settings = Settings([0, 11, 23], W, H, N, explore=0.15)
     with pytest.raises(Stop):
         precompute_animation(pocl, scene, tmp_path / "cut.dti", settings, stop,
                              source="cornell-animated")

@@ -1,10 +1,10 @@
 """The adaptive precompute of the direct-to-indirect transfer over an animation (the thesis's three
 steps), into a resumable ``NAME.dti`` folder.
 
-1. **Explore**: full rows (every gather) for a sparse, adaptive set of view samples over all frames:
-   one systematic sample along (frame, Morton order of pixels) with density proportional to a score
-   that is higher at depth, normal and object discontinuities, on and around moving objects, and
-   on keyframes.
+1. **Explore** (:mod:`.explore`): full rows (every gather) for a sparse, adaptive set of view
+   samples over all frames, in two waves: the first by a score (discontinuities, moving objects,
+   keyframes), the second (``explore_adaptive`` of the budget) where the first wave's rows are
+   least like the interpolation of their neighbours.
 2. **Subspaces**: :class:`pyclrender.compression.LPCA` on the explored rows of the visibility
    V = T / G (G, the exact geometric factor, is cheap for every entry; only V costs rays, and V is
    far smoother than T, whose near-field 1/r^2 spikes a subspace fits poorly).
@@ -34,15 +34,15 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..compression import LPCA
-from ..compression.pca import fit_subspaces
 from ..device import Runtime
 from .entries import FrameBuffers, row_colour
-from .haar import MAX_GATHERS, default_coefficients
+from .haar import MAX_GATHERS, default_coefficients, quantize
 from .reconstruct import leverage
 from .rows_device import RowKernels, read
 from .runtime_fit import fit_runtime_bases
-from .samples import (GATHER_SAMPLER, Gathers, _spread_bits, gather_frame, gather_samples,
-                      view_samples)
+from .explore import (choose_explored, explore_rows, explore_scores, idw_weights, morton2,
+                      row_features, second_wave)
+from .samples import GATHER_SAMPLER, Gathers, gather_frame, gather_samples, view_samples
 from .storage import DTIStore, check_space
 
 BLOCK_ENTRIES = 1 << 22   # entries of the rows reconstructed together (two float32 buffers)
@@ -93,7 +93,11 @@ def derived(settings: Settings, n_explored: int) -> dict:
     fit_rows = int(min(n_rows, 48000))
     return {"v_components": k, "clusters": clusters, "entries_per_row": 3 * k,
             "v_fit_rows": 12000,          # explored rows the V subspaces are fitted on
-            "heldout_per_row": 16, "ridge": 0.03, "t_components": int(min(24, 3 * k)),
+            "heldout_per_row": 16, "ridge": 0.03,
+            # rows that pass the check are fitted again to their held-out entries too
+            "heldout_refit": True, "pixel_offsets": True,
+            # the explore budget's share placed in a second wave, by the first wave's variation
+            "explore_adaptive": 0.5, "t_components": int(min(24, 3 * k)),
             "t_clusters": int(min(240, max(1, fit_rows // 100))), "fit_rows": fit_rows,
             "t_sketch": 256, "t_iterations": 4,
             # what the run-time model misses, a row's largest Haar coefficients (:mod:`.haar`)
@@ -109,55 +113,6 @@ def derived(settings: Settings, n_explored: int) -> dict:
             # "brute-device" on 2-core PoCL (16.7 s against 13 s at 320x180, 256 gathers)
             "lpca_init": "random", "lpca_iterations": 8, "lpca_classify": "brute",
             **settings.tuning}
-
-
-def _morton2(w: int, h: int) -> np.ndarray:
-    y, x = np.divmod(np.arange(w * h), w)
-    return (_spread_bits(x) | (_spread_bits(y) << 1)).astype(np.int64)
-
-
-def explore_scores(views: np.ndarray, width: int, height: int, moving: set) -> np.ndarray:
-    """Per pixel: 0 where nothing is seen, else 1 + 3 (near a discontinuity) + 2 (on or near a
-    moving object)."""
-    from scipy.ndimage import binary_dilation
-
-    valid = (views["material"] >= 0).reshape(height, width)
-    shape = views["shape"].reshape(height, width)
-    n = views["normal"].reshape(height, width, 3)
-    d = views["depth"].reshape(height, width)
-    edge = np.zeros((height, width), bool)
-    for axis in (0, 1):
-        sl_a = [slice(None)] * 2
-        sl_b = [slice(None)] * 2
-        sl_a[axis], sl_b[axis] = slice(1, None), slice(None, -1)
-        a, b = tuple(sl_a), tuple(sl_b)
-        jump = (shape[a] != shape[b]) | (np.einsum("ijk,ijk->ij", n[a], n[b]) < 0.95) | \
-            (np.abs(d[a] - d[b]) > 0.03 * np.maximum(d[a], d[b]))
-        edge[a] |= jump
-        edge[b] |= jump
-    edge = binary_dilation(edge, iterations=1)
-    mov = np.isin(shape, list(moving)) if moving else np.zeros_like(valid)
-    mov = binary_dilation(mov, iterations=3)
-    return (valid * (1.0 + 3.0 * edge + 2.0 * mov)).ravel()
-
-
-def choose_explored(scores: np.ndarray, budget: int, offset: float) -> np.ndarray:
-    """Systematic sample of ``budget`` distinct indices with probability ~ scores (all of them
-    when the budget covers every positive score)."""
-    live = np.flatnonzero(scores > 0)
-    if budget >= len(live):
-        return live
-    cdf = np.cumsum(scores[live])
-    u = (np.arange(budget) + offset) / budget * cdf[-1]
-    pick = np.unique(np.searchsorted(cdf, u, side="right").clip(0, len(live) - 1))
-    return live[pick]
-
-
-def row_features(views: np.ndarray, t: float, diag: float, pixel: float) -> np.ndarray:
-    """(P, 7) features of view samples for nearest-explored-row lookups: position / diag,
-    0.1 normal, and the frame scaled so one frame weighs as much as two pixels."""
-    return np.concatenate([views["position"] / diag, 0.1 * views["normal"],
-                           np.full((len(views), 1), 2.0 * pixel * t)], axis=1)
 
 
 @dataclass
@@ -180,7 +135,7 @@ def estimate_bytes(settings: Settings, n_explored: int, t_components: int, clust
                    t_residual: int = 0) -> tuple:
     """(disk, memory) bytes the precompute will need, roughly."""
     P, N, F = settings.width * settings.height, settings.gathers, len(settings.frames)
-    per_frame = P * (52 + 4 + 4 * t_components + 12 + 6 * t_residual) + \
+    per_frame = P * (52 + 4 + 4 * t_components + 12 + 4 + 4 * t_residual) + \
         (P * N * 4 if settings.keep_rows else 0)
     sample = min(P * F, 48000) * N * 4                 # the run-time model's fitting rows
     disk = F * per_frame + n_explored * (N // 8 + 8) + clusters * (t_components + 10) * N * 4 \
@@ -198,7 +153,7 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     ``executor``: computes the explored full rows elsewhere (e.g.
     :class:`pyclrender.distributed.dti.DaskTensorExecutor`): ``executor.explore(scene, gathers,
     views, plan, frames)`` yields ``(t, V, rays)`` for each of ``frames`` in any order, with the
-    same values as :func:`_explore_rows` on that frame's :class:`FrameBuffers`."""
+    same values as :func:`.explore.explore_rows` on that frame's :class:`FrameBuffers`."""
     from scipy.spatial import cKDTree
 
     settings.check()
@@ -251,13 +206,15 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     pixel = 2 * math.tan(math.radians(cam.fov) / 2) * float(
         np.linalg.norm(np.subtract(cam.eye, cam.target))) / cam.height / diag
 
-    # ---- 1. explore
+    # ---- 1. explore, in two waves: the first by the scores alone, the second where the first
+    # wave's rows are least like the interpolation of their neighbours
     moving = set()
     if anim is not None:
         moving = {i for i, s in enumerate(scene.shapes) if s.name in anim.shapes}
     key_step = max(1, UF // 4)
-    if not store.done("explore_plan"):
-        order = np.argsort(_morton2(settings.width, settings.height), kind="stable")
+    adaptive = float(derived(settings, 0)["explore_adaptive"])
+    order = np.argsort(morton2(settings.width, settings.height), kind="stable")
+    if not store.done("explore_wave1"):
         scores = []
         for i, t in enumerate(uframes):
             s = explore_scores(views[t], settings.width, settings.height, moving)
@@ -268,21 +225,16 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
         n_valid = int(np.count_nonzero(scores))
         budget = int(math.ceil(settings.explore * n_valid))
         budget = max(budget, min(n_valid, 16 * UF))
+        first = max(min(budget, 16 * UF), int(math.ceil((1 - adaptive) * budget)))
         offset = float(np.random.default_rng([settings.seed, 17]).uniform())
-        picked = choose_explored(scores, budget, offset)
+        picked = choose_explored(scores, first, offset)
         frame_of, pix = np.divmod(picked, P)
         for i, t in enumerate(uframes):
-            store.save(f"plan_{t:05d}.npy", np.sort(order[pix[frame_of == i]]).astype(np.int32))
-        store.meta["n_valid_rows"] = n_valid
-        store.mark("explore_plan")
-    plan = {t: store.load(f"plan_{t:05d}.npy") for t in uframes}
-    n_explored = int(sum(len(p) for p in plan.values()))
-    d = derived(settings, n_explored)
-    disk, memory = estimate_bytes(settings, n_explored, d["t_components"], d["clusters"],
-                                  d["t_residual"])
-    check_space(store.path, disk, memory)
-    store.meta["derived"] = d
-    store.flush()
+            store.save(f"wave1plan_{t:05d}.npy",
+                       np.sort(order[pix[frame_of == i]]).astype(np.int32))
+        store.save("explore_scores.npy", scores.astype(np.float32))
+        store.meta["n_valid_rows"], store.meta["explore_budget"] = n_valid, budget
+        store.mark("explore_wave1")
 
     buffers, bvhs = {}, {}
 
@@ -295,15 +247,48 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
             bvhs[t] = buffers[t].host_bvh
         return buffers[t]
 
-    todo = [t for t in uframes if not store.has(f"explored_{t:05d}.npz")]
-    if executor is not None and todo:        # blocks of frames x rows elsewhere, any order
-        explored = executor.explore(scene, gathers, views, plan, todo)
-    else:
-        explored = ((t, *_explore_rows(fb(t), plan[t])) for t in todo)
-    for i, (t, V, rays) in enumerate(explored, start=UF - len(todo)):
+    def trace(plan_of: dict, todo: list):          # (t, V, rays) of each frame in todo
+        if executor is not None and todo:    # blocks of frames x rows elsewhere, any order
+            return executor.explore(scene, gathers, views, plan_of, todo)
+        return ((t, *explore_rows(fb(t), plan_of[t])) for t in todo)
+
+    final = [t for t in uframes if store.has(f"explored_{t:05d}.npz")]
+    if not store.done("explore_plan"):
+        wave1 = {t: store.load(f"wave1plan_{t:05d}.npy") for t in uframes}
+        todo = [t for t in uframes if not store.has(f"wave1_{t:05d}.npz")]
+        for i, (t, V, rays) in enumerate(trace(wave1, todo),
+                                         start=UF - len(todo)):
+            store.save_npz(f"wave1_{t:05d}.npz", rows=wave1[t],
+                           V=np.packbits(V.astype(bool), axis=1), rays=np.int64(rays))
+            say("explore", (i + 1) / UF * (1 - adaptive))
+        plan = second_wave(store, uframes, views, wave1, order, diag, pixel,
+                            store.meta["explore_budget"], settings.seed, N)
+        for t in uframes:
+            store.save(f"plan_{t:05d}.npy", plan[t])
+        store.mark("explore_plan")
+    plan = {t: store.load(f"plan_{t:05d}.npy") for t in uframes}
+    n_explored = int(sum(len(p) for p in plan.values()))
+    d = derived(settings, n_explored)
+    disk, memory = estimate_bytes(settings, n_explored, d["t_components"], d["clusters"],
+                                  d["t_residual"])
+    check_space(store.path, disk, memory)
+    store.meta["derived"] = d
+    store.flush()
+
+    # the second wave's rows, traced and merged with the first's in each frame's plan order
+    todo = [t for t in uframes if t not in final]
+    w1 = {t: store.load_npz(f"wave1_{t:05d}.npz") for t in todo}
+    wave2 = {t: np.setdiff1d(plan[t], w1[t]["rows"]).astype(np.int32) for t in todo}
+    for i, (t, V2, rays2) in enumerate(trace(wave2, todo), start=UF - len(todo)):
+        rows = np.concatenate([w1[t]["rows"], wave2[t]])
+        V = np.concatenate([np.unpackbits(w1[t]["V"], axis=1, count=N), V2.astype(np.uint8)])
+        at = np.argsort(rows, kind="stable")
+        assert np.array_equal(rows[at], plan[t])
         store.save_npz(f"explored_{t:05d}.npz", rows=plan[t],
-                       V=np.packbits(V.astype(bool), axis=1), rays=np.int64(rays))
-        say("explore", (i + 1) / UF)
+                       V=np.packbits(V[at].astype(bool), axis=1),
+                       rays=np.int64(int(w1[t]["rays"]) + int(rays2)))
+        store.file(f"wave1_{t:05d}.npz").unlink(missing_ok=True)
+        say("explore", (1 - adaptive) + adaptive * (i + 1) / UF)
     explored_V, explored_feat, frame_rays = [], [], []
     for t in uframes:
         z = store.load_npz(f"explored_{t:05d}.npz")
@@ -415,13 +400,6 @@ def precompute_animation(rt: Runtime, scene, out, settings: Settings,
     return store
 
 
-def _explore_rows(fbuf: FrameBuffers, rows: np.ndarray) -> tuple:
-    """Full rows of a frame: (V uint8 (len(rows), N), rays = live entries traced). Every entry
-    is its own work-item, so rows may be computed in any blocks with the same values."""
-    G, V = fbuf.rows(rows)
-    return V, int(np.count_nonzero(G > 0))
-
-
 @dataclass
 class _Context:
     views: dict
@@ -491,8 +469,15 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
     is_explored = np.zeros(P, bool)
     is_explored[explored_rows] = True
     todo = np.flatnonzero(valid & ~is_explored)
-    rng = np.random.default_rng([settings.seed, 31, int(t)])
-    off1, off2 = rng.uniform(size=len(todo)), rng.uniform(size=len(todo))
+    if d["pixel_offsets"]:
+        # a pixel's sampling offsets are the same in every frame, so where the frames see much
+        # the same (a slow camera), a pixel's entries and its error change little between
+        # frames: less flicker
+        rng = np.random.default_rng([settings.seed, 31])
+        off1, off2 = rng.uniform(size=P)[todo], rng.uniform(size=P)[todo]
+    else:
+        rng = np.random.default_rng([settings.seed, 31, int(t)])
+        off1, off2 = rng.uniform(size=len(todo)), rng.uniform(size=len(todo))
     exp_at = np.arange(len(explored_rows))
     if only is not None:
         keep_e, keep_t = np.isin(explored_rows, only), np.isin(todo, only)
@@ -545,15 +530,14 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
         d_rows, d_g = fbuf.rows_g_device(rows)
         dist, idx = ctx.tree.query(feats[rows], k=k_nb)
         dist, idx = dist.reshape(B, -1), idx.reshape(B, -1)
-        w = 1.0 / np.maximum(dist, 1e-9)
-        w /= w.sum(axis=1, keepdims=True)
+        w = idw_weights(dist)
         lab = ctx.v_labels[idx[:, 0]]
         ch = rk.choose(d_g, lab, off1[blk], off2[blk], s, h, d["leverage_mix"])
         live = read(rk.rt, ch["live"], B, np.int32)
         dense_rays += int(live.sum())
         d_v = fbuf.chosen_device(d_rows, B, S, ch["cols"], ch["use"])
         rays += int(read(rk.rt, ch["use"], (B, S), np.uint8).sum())
-        d_x, err = rk.fit(d_g, idx, w, ch, d_v, B, s, h, d["ridge"] / N)
+        d_x, err = rk.fit(d_g, idx, w, ch, d_v, B, s, h, d["ridge"] / N, d["heldout_refit"])
         bad = err > settings.target_error
         if bad.any():
             _, Vf = fbuf.rows(rows[bad])
@@ -566,7 +550,9 @@ def _reconstruct_frame(fbuf: FrameBuffers, t, i, ctx: _Context, only: Optional[n
     if runtime is not None:
         store.save(f"coef_{t:05d}.npy", coef)
         store.save(f"ridx_{t:05d}.npy", ridx)
-        store.save(f"rval_{t:05d}.npy", rval)
+        half, scale = quantize(rval)
+        store.save(f"rval_{t:05d}.npy", half)
+        store.save(f"rscale_{t:05d}.npy", scale)
         if keep is not None:
             store.save(f"rows_{t:05d}.npy", keep)
         store.save(f"labels_{t:05d}.npy", labels)

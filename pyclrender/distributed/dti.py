@@ -18,7 +18,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from ..animation.entries import FrameBuffers
-from ..animation.precompute import _explore_rows
+from ..animation.explore import explore_rows
 from ..animation.samples import gather_frame
 from .blocks import Progress, map_blocks, share
 from .cluster import Cluster
@@ -40,7 +40,7 @@ def _block_task(block: tuple, scene, gathers, views: dict, plan: dict, token: st
     from .worker import DEVICE_LOCK
     t, r0, r1 = block
     with DEVICE_LOCK:
-        return _explore_rows(_frame_buffers(scene, gathers, views, t, token), plan[t][r0:r1])
+        return explore_rows(_frame_buffers(scene, gathers, views, t, token), plan[t][r0:r1])
 
 
 def frame_blocks(plan: dict, frames: Sequence, n_workers: int) -> list:
