@@ -57,12 +57,32 @@ def served(tmp_path_factory):
     proc.wait(10)
 
 
+FIRST_FRAME = ("window.viewer && window.viewer.frames >= 1 && "
+               "window.viewer.lastFrame && window.viewer.lastFrame.id >= 1")
+
+
 def open_page(chromium, url):
+    """A new page showing its first frame. Twice in full-suite runs (once in a clean-clone CI
+    run, the second test's page, nothing else running) a page got no first frame in 60 s, and
+    the same tests passed alone and in repeated runs of the viewer files; the cause is not
+    found. So a page that shows nothing in 30 s is loaded again, once, with a warning that
+    records what it held; a second miss fails."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
     page = chromium.new_page(viewport={"width": 1000, "height": 800}, bypass_csp=True)
     page.goto(url)
-    page.wait_for_function("window.viewer && window.viewer.frames >= 1 && "
-                           "window.viewer.lastFrame && window.viewer.lastFrame.id >= 1",
-                           timeout=60000)
+    try:
+        page.wait_for_function(FIRST_FRAME, timeout=30000)
+    except PlaywrightTimeout:
+        held = page.evaluate("window.viewer ? {frames: window.viewer.frames, lastFrame: "
+                             "window.viewer.lastFrame, id: window.viewer.id, ready: "
+                             "window.viewer.ws && window.viewer.ws.readyState, status: "
+                             "(document.getElementById('status') || {}).textContent} : null")
+        import warnings
+        warnings.warn(f"the viewer page showed no first frame in 30 s; reloaded (it held "
+                      f"{held})")
+        page.reload()
+        page.wait_for_function(FIRST_FRAME, timeout=60000)
     return page
 
 
