@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from pyclrender.cache.sdrc import SDRC, expand_pairs, rank_within
+from pyclrender.cache.sdrc import SDRC, rank_within
 from pyclrender.cache.sdrc_handover import COST_PROBE_STRIDE, HANDOVER_MAX_FACTOR, handover_rays
 from pyclrender.cache.sdrc_cells import (CellTable, cell_resolution, lookup_device,
                                          octahedral_cell)
@@ -113,10 +113,7 @@ def test_octahedral_cells_group_only_close_directions(rng):
     assert r[0] < r[1] < r[2] and cell_resolution(np.array([100.0]), 16, 1.0)[0] > r[1]
 
 
-def test_expand_pairs_and_ranks():
-    pair, row = expand_pairs(np.array([1, 0, 1]), np.array([0, 2]), np.array([2, 3]))
-    np.testing.assert_array_equal(pair, [0, 0, 0, 1, 1, 2, 2, 2])
-    np.testing.assert_array_equal(row, [2, 3, 4, 0, 1, 2, 3, 4])
+def test_ranks_within_groups():
     np.testing.assert_array_equal(rank_within(np.array([3, 1, 3, 3, 1])), [0, 0, 1, 2, 1])
 
 

@@ -59,15 +59,6 @@ from .sdrc_waves import DirectionalWaves, rank_within
 
 MAX_SAMPLES_PER_PIXEL = 4096
 INITIAL_TABLE_SLOTS = 1 << 14
-def expand_pairs(pair_pixel: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple:
-    """Cross every (pixel, record) pair with its pixel's sample rows start..start+count.
-
-    Returns (pair index, sample row) per query, in pair order then sample order.
-    """
-    c = count[pair_pixel]
-    pair = np.repeat(np.arange(len(pair_pixel)), c)
-    offset = np.arange(len(pair)) - np.repeat(np.cumsum(c) - c, c)
-    return pair, start[pair_pixel][pair] + offset
 
 
 class SDRC:
