@@ -333,32 +333,68 @@ __kernel void dti_haar_light(const uint N, const uint Nh, __global const float *
     haar[ch] = w[0];
 }
 
+/* A half float's bits (IEEE binary16, finite) as a float, exactly: its exponent and mantissa
+ * moved into a float's places, then rebiased by 2^(127 - 15) (subnormals and zero included).
+ * Why not vload_half: on 2-core PoCL dti_shade took 32-35 ms a frame with it against 8-10 ms
+ * with this (320 x 180, 256 coefficients a row). */
+inline float half_bits_to_float(const ushort h)
+{
+    return as_float(((uint)(h & 0x8000u) << 16) | ((uint)(h & 0x7fffu) << 13)) * 0x1p112f;
+}
+
 /* Per view sample: indirect = colour (rgb) x (proj[label, 0] + sum_k coef[k] proj[label, 1 + k]
- * + sum_q rval[q] hlight[ridx[q]]), the last the row's sparse Haar residual (n_res coefficients;
+ * + rscale sum_q rval[q] hlight[ridx[q]]), the last the row's sparse Haar residual (n_res
+ * coefficients, half floats' bits over the row's scale rscale, as storage format 3 keeps them;
  * 0: none) against the light's Haar coefficients; beauty = direct + indirect. Rows with label -1
- * (missed pixels) are black. */
+ * (missed pixels) are black. One pass over a row's coefficients for the three channels (a pass
+ * a channel read the residual, the frame's largest input, three times: 21 ms against 8 ms). */
 __kernel void dti_shade(const uint n, const uint n_coef, __global const int *labels,
                         __global const float *coef, __global const float *colour,
                         __global const float *proj, __global const float *direct,
                         const uint n_res, __global const ushort *ridx,
-                        __global const float *rval, __global const float *hlight,
-                        __global float *indirect, __global float *beauty)
+                        __global const ushort *rval, __global const float *rscale,
+                        __global const float *hlight, __global float *indirect,
+                        __global float *beauty)
 {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const int c = labels[i];
-    for (int ch = 0; ch < 3; ++ch) {
-        float s = 0.0f;
-        if (c >= 0) {
-            __global const float *p = proj + (size_t)c * (n_coef + 1) * 3;
-            s = p[ch];
-            for (uint k = 0; k < n_coef; ++k)
-                s += coef[(size_t)i * n_coef + k] * p[3 * (1 + k) + ch];
-            for (uint q = 0; q < n_res; ++q)
-                s += rval[(size_t)i * n_res + q] * hlight[3 * (size_t)ridx[(size_t)i * n_res + q] + ch];
-            s *= colour[3 * (size_t)i + ch];
+    float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
+    if (c >= 0) {
+        __global const float *p = proj + (size_t)c * (n_coef + 1) * 3;
+        __global const float *a = coef + (size_t)i * n_coef;
+        s0 = p[0];
+        s1 = p[1];
+        s2 = p[2];
+        for (uint k = 0; k < n_coef; ++k) {
+            s0 += a[k] * p[3 * (1 + k)];
+            s1 += a[k] * p[3 * (1 + k) + 1];
+            s2 += a[k] * p[3 * (1 + k) + 2];
         }
-        indirect[3 * (size_t)i + ch] = s;
-        beauty[3 * (size_t)i + ch] = s + direct[3 * (size_t)i + ch];
+        __global const ushort *q = ridx + (size_t)i * n_res;
+        __global const ushort *v = rval + (size_t)i * n_res;
+        float r0 = 0.0f, r1 = 0.0f, r2 = 0.0f;
+        for (uint m = 0; m < n_res; ++m) {
+            const float x = half_bits_to_float(v[m]);
+            const size_t j = 3 * (size_t)q[m];
+            r0 += x * hlight[j];
+            r1 += x * hlight[j + 1];
+            r2 += x * hlight[j + 2];
+        }
+        if (n_res) {
+            const float sc = rscale[i];
+            s0 += sc * r0;
+            s1 += sc * r1;
+            s2 += sc * r2;
+        }
+        s0 *= colour[3 * (size_t)i];
+        s1 *= colour[3 * (size_t)i + 1];
+        s2 *= colour[3 * (size_t)i + 2];
     }
+    indirect[3 * (size_t)i] = s0;
+    indirect[3 * (size_t)i + 1] = s1;
+    indirect[3 * (size_t)i + 2] = s2;
+    beauty[3 * (size_t)i] = s0 + direct[3 * (size_t)i];
+    beauty[3 * (size_t)i + 1] = s1 + direct[3 * (size_t)i + 1];
+    beauty[3 * (size_t)i + 2] = s2 + direct[3 * (size_t)i + 2];
 }

@@ -118,6 +118,8 @@ def test_haar_light_kernel_equals_numpy(rt, rng):
 def test_shading_with_a_residual_equals_numpy(rt, rng):
     C, K, N, P, m = (3, 2, 40, 20, 4) if rt.oclgrind else (12, 6, 500, 2000, 16)
     Nh = padded_length(N)
+    # values as storage format 3 keeps them: half floats over a row scale (rows' scales differ)
+    half, scale = quantize(rng.normal(size=(P, m)) * rng.uniform(0.1, 10, (P, 1)))
     s = ShadeInputs(labels=rng.integers(-1, C, P).astype(np.int32),
                     coef=rng.normal(size=(P, K)).astype(np.float32),
                     colour=rng.uniform(0, 2, (P, 3)).astype(np.float32),
@@ -126,15 +128,39 @@ def test_shading_with_a_residual_equals_numpy(rt, rng):
                     direct=rng.uniform(0, 1, (P, 3)).astype(np.float32),
                     ridx=np.sort(rng.permutation(Nh)[:m] * np.ones((P, 1), int), axis=1)
                     .astype(np.uint16),
-                    rval=rng.normal(size=(P, m)).astype(np.float32))
+                    rval=half, rscale=scale)
+    assert s.rval.dtype == np.float16 and s.rscale.shape == (P,)
     ind, beauty = shade_device(rt, s)
     want_ind, want_b = shade_numpy(s)
-    without, _ = shade_numpy(ShadeInputs(**{**s.__dict__, "ridx": None, "rval": None}))
+    without, _ = shade_numpy(ShadeInputs(**{**s.__dict__, "ridx": None, "rval": None,
+                                            "rscale": None}))
     scale = np.abs(want_ind).max()
     np.testing.assert_allclose(ind, want_ind, atol=1e-5 * scale)
     np.testing.assert_allclose(beauty, want_b, atol=1e-5 * scale)
     assert np.abs(want_ind - without).max() > 1e-2 * scale       # the residual counts
     assert np.all(ind[s.labels < 0] == 0)
+
+
+def test_shading_reads_every_finite_half_float_exactly(rt):
+    """dti_shade turns the stored half floats' bits into floats by integer moves (PoCL's
+    vload_half was 4x slower): every finite half, subnormals, zeros and signs included, comes
+    out as numpy's float16 -> float32 does, exactly (one coefficient a row, light 1, scale 1)."""
+    bits = np.arange(1 << 16, dtype=np.uint32)
+    bits = bits[(bits & 0x7C00) != 0x7C00].astype(np.uint16)          # no inf, no NaN
+    if rt.oclgrind:   # the edge cases and a strided sample
+        bits = np.unique(np.concatenate([bits[::97], [0, 1, 0x3FF, 0x400, 0x3C00, 0x7BFF,
+                                                      0x8000, 0x8001, 0x83FF, 0xFBFF]]))
+        bits = bits.astype(np.uint16)
+    P = len(bits)
+    s = ShadeInputs(labels=np.zeros(P, np.int32), coef=np.zeros((P, 0), np.float32),
+                    colour=np.ones((P, 3), np.float32),
+                    basis=np.zeros((1, 1, 1), np.float32),
+                    radiance=np.ones((1, 3), np.float32), direct=np.zeros((P, 3), np.float32),
+                    ridx=np.zeros((P, 1), np.uint16), rval=bits.view(np.float16)[:, None],
+                    rscale=np.ones(P, np.float32))
+    ind, _ = shade_device(rt, s)
+    want = bits.view(np.float16).astype(np.float32)
+    np.testing.assert_array_equal(ind, np.repeat(want[:, None], 3, axis=1))
 
 
 W, H, N = 20, 12, 96

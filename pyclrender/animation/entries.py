@@ -352,7 +352,8 @@ class ShadeInputs:
     radiance: np.ndarray    # (N, 3) gathers' outgoing radiance
     direct: np.ndarray      # (P, 3)
     ridx: Optional[np.ndarray] = None   # (P, m) uint16: sparse Haar residual (:mod:`.haar`)
-    rval: Optional[np.ndarray] = None   # (P, m) float32
+    rval: Optional[np.ndarray] = None   # (P, m) float16 over rscale (:func:`.haar.quantize`)
+    rscale: Optional[np.ndarray] = None  # (P,) float32
 
 
 PROJECT_CHUNK = 128      # DTI_CHUNK of kernels/dti.cl
@@ -391,7 +392,8 @@ def shade_numpy(s: ShadeInputs) -> tuple:
     if s.ridx is not None and s.ridx.shape[1]:
         N = s.radiance.shape[0]
         hl = haar_rows(np.asarray(s.radiance, np.float64).T, padded_length(N)).T   # (Nh, 3)
-        val += np.einsum("im,imr->ir", s.rval[ok].astype(np.float64), hl[s.ridx[ok]])
+        rval = s.rval[ok].astype(np.float64) * np.asarray(s.rscale, np.float64)[ok, None]
+        val += np.einsum("im,imr->ir", rval, hl[s.ridx[ok]])
     ind[ok] = val * s.colour[ok]
     return ind, ind + s.direct
 
@@ -417,14 +419,17 @@ def shade_device(rt: Runtime, s: ShadeInputs) -> tuple:
     d_col, d_dir = buf(s.colour, np.float32), buf(s.direct, np.float32)
     n_res = 0 if s.ridx is None else s.ridx.shape[1]
     ridx = s.ridx if n_res else np.zeros((P, 1), np.uint16)
-    rval = s.rval if n_res else np.zeros((P, 1), np.float32)
-    d_ridx, d_rval = buf(ridx, np.uint16), buf(rval, np.float32)
+    rval = s.rval if n_res else np.zeros((P, 1), np.float16)
+    rscale = s.rscale if n_res else np.zeros(P, np.float32)
+    d_ridx, d_rval = buf(ridx, np.uint16), buf(rval, np.float16)
+    d_rscale = buf(rscale, np.float32)
     Nh = padded_length(N)
     d_hwork, d_hl = rt.scratch(12 * Nh), rt.scratch(12 * Nh)
     project_device(rt, C * K1, N, d_basis, d_rad, d_partial, d_proj)
     haar_light_device(rt, N, d_rad, d_hwork, d_hl)
     launch(rt, rt.kernel("dti.cl", "dti_shade"), P, np.uint32(P), np.uint32(K1 - 1), d_lab,
-           d_coef, d_col, d_proj, d_dir, np.uint32(n_res), d_ridx, d_rval, d_hl, d_ind, d_b)
+           d_coef, d_col, d_proj, d_dir, np.uint32(n_res), d_ridx, d_rval, d_rscale, d_hl, d_ind,
+           d_b)
     cl.enqueue_copy(rt.queue, ind, d_ind)
     cl.enqueue_copy(rt.queue, beauty, d_b)
     return ind, beauty

@@ -136,18 +136,23 @@ class DTISession:
             if coef.shape[1] == 0:
                 coef = np.zeros((len(labels), 1), np.float32)
         if self.n_res:
-            ridx, rval = self.store.residual(t)
+            ridx, rval, rscale = self.store.residual_half(t)
             ridx = np.ascontiguousarray(ridx, np.uint16)
-            rval = np.ascontiguousarray(rval, np.float32)
-            if ridx.shape != (len(labels), self.n_res) or rval.shape != ridx.shape:
-                raise DTIFileError(f"{self.store.path}: ridx_{t:05d}.npy / rval_{t:05d}.npy have "
-                                   f"shapes {ridx.shape} / {rval.shape}, expected "
-                                   f"{(len(labels), self.n_res)}")
+            rval = np.ascontiguousarray(rval, np.float16)
+            rscale = np.ascontiguousarray(rscale, np.float32)
+            if ridx.shape != (len(labels), self.n_res) or rval.shape != ridx.shape or \
+                    rscale.shape != (len(labels),):
+                raise DTIFileError(f"{self.store.path}: ridx_{t:05d}.npy / rval_{t:05d}.npy / "
+                                   f"rscale_{t:05d}.npy have shapes {ridx.shape} / "
+                                   f"{rval.shape} / {rscale.shape}, expected "
+                                   f"{(len(labels), self.n_res)} and {(len(labels),)}")
         else:
             ridx, rval = np.zeros((len(labels), 1), np.uint16), np.zeros((len(labels), 1),
-                                                                         np.float32)
+                                                                         np.float16)
+            rscale = np.zeros(len(labels), np.float32)
         extra["d_ridx"] = cl.Buffer(self.rt.ctx, ro, hostbuf=ridx)
         extra["d_rval"] = cl.Buffer(self.rt.ctx, ro, hostbuf=rval)
+        extra["d_rscale"] = cl.Buffer(self.rt.ctx, ro, hostbuf=rscale)
         bufs = {"fb": fbuf, "d_labels": cl.Buffer(self.rt.ctx, ro, hostbuf=labels),
                 "d_coef": cl.Buffer(self.rt.ctx, ro, hostbuf=coef),
                 "d_colour": cl.Buffer(self.rt.ctx, ro, hostbuf=np.ascontiguousarray(
@@ -239,8 +244,8 @@ class DTISession:
         n = fbuf.n_views
         launch(self.rt, self.rt.kernel("dti.cl", "dti_shade"), n, np.uint32(n),
                np.uint32(b["n_coef"]), b["d_labels"], b["d_coef"], b["d_colour"], proj,
-               self.d_vdirect, np.uint32(self.n_res), b["d_ridx"], b["d_rval"], self.d_hlight,
-               self.d_ind, self.d_beauty)
+               self.d_vdirect, np.uint32(self.n_res), b["d_ridx"], b["d_rval"], b["d_rscale"],
+               self.d_hlight, self.d_ind, self.d_beauty)
         out = {}
         for name, buf in (("direct", self.d_vdirect), ("indirect", self.d_ind),
                           ("beauty", self.d_beauty)):

@@ -131,6 +131,18 @@ class DTIStore:
             raise DTIFileError(f"{self.path}: missing {name}")
         return np.load(p, mmap_mode="r" if mmap else None)
 
+    def residual_half(self, t: int) -> tuple:
+        """(ridx uint16 (P, m), rval float16 (P, m), rscale float32 (P,)) of frame ``t``'s sparse
+        Haar residual as format 3 stores it (a version-2 file's float32 values quantized so, as
+        version 3 would have written them: :func:`.haar.quantize`), for the run time's kernel."""
+        from .haar import quantize
+
+        ridx, rval = self.load(f"ridx_{t:05d}.npy"), self.load(f"rval_{t:05d}.npy")
+        if self.meta.get("version", VERSION) >= 3:
+            return ridx, np.asarray(rval, np.float16), \
+                np.asarray(self.load(f"rscale_{t:05d}.npy"), np.float32)
+        return (ridx, *quantize(rval))
+
     def residual(self, t: int) -> tuple:
         """(ridx uint16 (P, m), rval float32 (P, m)) of frame ``t``'s sparse Haar residual, in
         whichever format version wrote it (2: float32 values; 3: half floats and a row scale)."""
