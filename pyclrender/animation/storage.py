@@ -20,8 +20,9 @@ and, being deterministic, ends bit-identical to an uninterrupted one. The folder
   factor of each view sample; ``ridx_F.npy`` (uint16), ``rval_F.npy`` (P, m): each view
   sample's largest Haar coefficients of what the run-time model misses (:mod:`.haar`; absent in
   format version 1; float32 in version 2; from version 3 float16 over ``rscale_F.npy``, float32
-  (P,), each row's scale: :meth:`DTIStore.residual` reads either); ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the
-  reconstructed T rows before run-time compression
+  (P,), each row's scale: :meth:`DTIStore.residual` and :meth:`DTIStore.residual_half` read
+  either); ``rows_F.npy`` (float32 (P, N), only with ``keep_rows``): the reconstructed T rows
+  before run-time compression
 """
 from __future__ import annotations
 
@@ -148,10 +149,11 @@ class DTIStore:
         whichever format version wrote it (2: float32 values; 3: half floats and a row scale)."""
         from .haar import dequantize
 
-        ridx, rval = self.load(f"ridx_{t:05d}.npy"), self.load(f"rval_{t:05d}.npy")
         if self.meta.get("version", VERSION) >= 3:
-            rval = dequantize(rval, self.load(f"rscale_{t:05d}.npy"))
-        return ridx, np.asarray(rval, np.float32)
+            ridx, half, scale = self.residual_half(t)
+            return ridx, dequantize(half, scale)
+        return self.load(f"ridx_{t:05d}.npy"), \
+            np.asarray(self.load(f"rval_{t:05d}.npy"), np.float32)
 
     def load_npz(self, name: str) -> dict:
         p = self.file(name)

@@ -4,7 +4,7 @@ handed-over pixels: does the split cost accuracy?
 
 Reference-free: each variant is run with ``seeds`` independent seeds, and its per-pixel variance
 over them (both are unbiased, so variance is their whole error) is averaged over each material's
-glossy pixels, relative as ``bench glossy``'s relMSE (over mu^2 + 0.01 mean(mu)^2, mu the mean of
+glossy pixels, relative as ``bench glossy``'s relMSE (over mu^2 + EPS_REL mean(mu)^2, mu the mean of
 all runs). Prints a table a material and overall, with the ratio two / one.
 
 Run as ``python -m pyclrender.benchmarks.mc_batches [SCENE] [--width W] [--n0 N0] [--n N]
@@ -21,6 +21,7 @@ from ..cache.sdrc_lobe import glossy_pixels
 from ..integrators.device_scene import DeviceScene
 from ..integrators.glossy import compute_gbuffer, glossy_mc
 from ..scene import load_scene
+from .glossy import EPS_REL, _resolution
 
 
 def run(rt, scene_name: str, width: int, n0: int, n: int, seeds: int) -> dict:
@@ -30,8 +31,7 @@ def run(rt, scene_name: str, width: int, n0: int, n: int, seeds: int) -> dict:
     if seeds < 2:
         raise ValueError(f"a variance needs at least 2 seeds, got {seeds}")
     scene = load_scene(scene_name)
-    cam = scene.camera
-    scene = scene.with_resolution(width, max(1, int(round(width * cam.height / cam.width))))
+    scene = scene.with_resolution(*_resolution(scene, width))
     ds = DeviceScene(rt, scene)
     g = compute_gbuffer(ds)
     lobed = glossy_pixels(scene.material_records(), g)
@@ -45,7 +45,7 @@ def run(rt, scene_name: str, width: int, n0: int, n: int, seeds: int) -> dict:
     one = np.array(one)[:, lobed].mean(-1)
     two = np.array(two)[:, lobed].mean(-1)
     mu = np.concatenate([one, two]).mean(0)
-    den = mu ** 2 + 0.01 * mu.mean() ** 2
+    den = mu ** 2 + EPS_REL * mu.mean() ** 2
     v1, v2 = one.var(0, ddof=1) / den, two.var(0, ddof=1) / den
     mat = g.material[lobed]
     out = {scene.materials[mi].name: (float(v1[mat == mi].mean()), float(v2[mat == mi].mean()))
