@@ -1,12 +1,15 @@
 /* SDRC's directional loop on the device (pyclrender/cache/sdrc.py orchestrates the waves).
  *
  * A record k's radiance samples live in directional cells: an octahedral map of the sphere cut
- * into res[k] x res[k] cells (res from the record's lobe width and the cache's resolution M), one
- * cell a (record, iu, iv) key in an open-addressing hash table (linear probing; key_hi = record + 1,
- * 0 = empty slot; key_lo = iu << 16 | iv). A cell holds the sum of its samples' radiance and their
- * count, and it answers with their mean. The host builds the table (it inserts the new keys of a
- * wave, see sdrc_cells.py, which mirrors cell and hash in numpy); the device only reads it, so no
- * 64-bit atomics are needed.
+ * into res[k] x res[k] cells (res from the record's lobe width and the cache's resolution M). The
+ * cells are stored in blocks of SDRC_BLOCK x SDRC_BLOCK, one block a (record, iu / SDRC_BLOCK,
+ * iv / SDRC_BLOCK) key in an open-addressing hash table (linear probing; key_hi = record + 1,
+ * 0 = empty slot; key_lo = bu << 16 | bv); a slot holds its block's cells, each the sum of its
+ * samples' radiance and their count, and a cell answers with their mean. Blocks, because the
+ * shade kernel reads the 2 x 2 cells around a direction (bilinear reconstruction), which mostly
+ * lie in one block: one hash search instead of four. The host builds the table (it inserts the
+ * new keys of a wave, see sdrc_cells.py, which mirrors cell, block and hash in numpy); the device
+ * only reads the keys, so no 64-bit atomics are needed.
  *
  * Per wave:
  *   sdrc_request  one work item per (wave pixel, lobe sample j): sample w_j (point j of the
@@ -17,8 +20,11 @@
  *                 the atomics does not matter);
  *   sdrc_cells_add scatter the wave's new samples into the table (one work item a slot);
  *                 It also keeps, per item, w_j, its weight and the slots it found, for:
- *   sdrc_shade    one work item per wave pixel: L~(w_j) = sum_k w_k mean_k(cell of w_j) / sum w_k
- *                 over the records whose cell holds a sample; a direction no record answers is
+ *   sdrc_shade    one work item per wave pixel: L~(w_j) = sum_k w_k L_k(w_j) / sum w_k over
+ *                 the records whose cells around w_j hold a sample, L_k the samples of
+ *                 the 2 x 2 cells around w_j's octahedral position weighted by the bilinear
+ *                 hat (see sdrc_record_radiance; bilinear = 0: the mean of w_j's own cell);
+ *                 a direction no record answers is
  *                 traced from the pixel itself (so no pixel is left black);
  *                 L_o = 1/N sum_j f cos L~(w_j) / pdf_j. It reuses the request's lobe samples
  *                 (no second draw and BSDF evaluation) and slots (the fill only adds keys, so a
@@ -35,6 +41,9 @@
 #define PURPOSE_SDRC_SHIFT 7u
 #define SDRC_MAX_PROBES 4096
 #define SDRC_SLOT_UNKNOWN (-2)  /* item_slot: the request kernel did not look this pair up */
+#define SDRC_BLOCK_SHIFT 2
+#define SDRC_BLOCK (1 << SDRC_BLOCK_SHIFT)
+#define SDRC_BLOCK_CELLS (SDRC_BLOCK * SDRC_BLOCK)
 
 inline uint sdrc_hash(uint hi, uint lo)
 {
@@ -43,8 +52,9 @@ inline uint sdrc_hash(uint hi, uint lo)
     return h;
 }
 
-/* Octahedral cell (iu << 16 | iv) of unit direction d in a res x res grid. */
-inline uint sdrc_cell(float3 d, int res)
+/* Octahedral position of unit direction d in a res x res grid: cell (iu, iv) spans
+ * [iu, iu + 1) x [iv, iv + 1). */
+inline float2 sdrc_octahedral(float3 d, int res)
 {
     const float s = fabs(d.x) + fabs(d.y) + fabs(d.z);
     float u = d.x / s, v = d.y / s;
@@ -53,9 +63,27 @@ inline uint sdrc_cell(float3 d, int res)
         const float vv = (1.0f - fabs(u)) * (v >= 0.0f ? 1.0f : -1.0f);
         u = uu; v = vv;
     }
-    const int iu = clamp((int)floor((u + 1.0f) * 0.5f * (float)res), 0, res - 1);
-    const int iv = clamp((int)floor((v + 1.0f) * 0.5f * (float)res), 0, res - 1);
+    return (float2)((u + 1.0f) * 0.5f * (float)res, (v + 1.0f) * 0.5f * (float)res);
+}
+
+/* Octahedral cell (iu << 16 | iv) of unit direction d in a res x res grid. */
+inline uint sdrc_cell(float3 d, int res)
+{
+    const float2 x = sdrc_octahedral(d, res);
+    const int iu = clamp((int)floor(x.x), 0, res - 1);
+    const int iv = clamp((int)floor(x.y), 0, res - 1);
     return ((uint)iu << 16) | (uint)iv;
+}
+
+/* The hash key (bu << 16 | bv) of a cell's block, and the cell's index within the block. */
+inline uint sdrc_block_key(uint iu, uint iv)
+{
+    return ((iu >> SDRC_BLOCK_SHIFT) << 16) | (iv >> SDRC_BLOCK_SHIFT);
+}
+
+inline int sdrc_sub(uint iu, uint iv)
+{
+    return (int)(((iu & (SDRC_BLOCK - 1)) << SDRC_BLOCK_SHIFT) | (iv & (SDRC_BLOCK - 1)));
 }
 
 /* Slot of key (hi, lo), or -1 when absent. mask = capacity - 1 (a power of two). */
@@ -158,9 +186,11 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
         const int k = pair_rec[p];
         if (dot(d, vload3(k, rec_ng)) <= 1e-4f) continue;
         const uint c = sdrc_cell(d, rec_res[k]);
-        const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, c);
+        const uint iu = c >> 16, iv = c & 0xFFFFu;
+        const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, sdrc_block_key(iu, iv));
         if (p - pair_start[w] < max_pairs) slot_of[p - pair_start[w]] = s;
-        if (s >= 0 && cell_count[s] >= k_full) return;  /* a full cell answers: nothing to do */
+        if (s >= 0 && cell_count[SDRC_BLOCK_CELLS * s + sdrc_sub(iu, iv)] >= k_full)
+            return;  /* a full cell answers: nothing to do */
         if (best < 0) { best = k; best_cell = c; }
     }
     if (best < 0) return;   /* no record sees w_j: the shade kernel traces it from the pixel */
@@ -171,20 +201,92 @@ __kernel void sdrc_request(SCENE_PARAMS, const int n_wave, const int n_dirs, SDR
     vstore3(d, o, out_dir);
 }
 
-/* Add n new (slot, key, radiance sum, count) entries; every slot appears once. */
-__kernel void sdrc_cells_add(const int n, __global const int *slot, __global const uint *hi,
-                             __global const uint *lo, __global const float *add_sum,
+/* Write n_keys new block keys (key_slot, hi, lo; every slot once), and add n new (cell, radiance
+ * sum, count) entries (cell = SDRC_BLOCK_CELLS * slot + index in the block; every cell once).
+ * Keys and cells are separate arrays, so the two index spaces never touch the same address. */
+__kernel void sdrc_cells_add(const int n_keys, __global const int *key_slot,
+                             __global const uint *hi, __global const uint *lo, const int n,
+                             __global const int *cell, __global const float *add_sum,
                              __global const int *add_count, __global uint *key_hi,
                              __global uint *key_lo, __global float *cell_sum,
                              __global int *cell_count)
 {
     const int i = get_global_id(0);
-    if (i >= n) return;
-    const int s = slot[i];
-    key_hi[s] = hi[i];
-    key_lo[s] = lo[i];
-    vstore3(vload3(s, cell_sum) + vload3(i, add_sum), s, cell_sum);
-    cell_count[s] += add_count[i];
+    if (i < n_keys) {
+        key_hi[key_slot[i]] = hi[i];
+        key_lo[key_slot[i]] = lo[i];
+    }
+    if (i < n) {
+        const int c = cell[i];
+        vstore3(vload3(c, cell_sum) + vload3(i, add_sum), c, cell_sum);
+        cell_count[c] += add_count[i];
+    }
+}
+
+/* The slot of record k's block (bu, bv): the known one when it is the block of the pair's own
+ * cell (own_slot: the request kernel's, or found here), else a hash search. */
+inline int sdrc_block_slot(__global const uint *key_hi, __global const uint *key_lo, uint mask,
+                           int k, uint bkey, uint own_key, int own_slot)
+{
+    return bkey == own_key ? own_slot : sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, bkey);
+}
+
+/* Accumulate cell (iu, iv) of the block in slot s with weight w into (acc, wsum): its radiance sum
+ * into acc and its sample count into wsum, both weighted by w. */
+inline void sdrc_bilinear_tap(__global const float *cell_sum, __global const int *cell_count,
+                              int s, uint iu, uint iv, float w, float3 *acc, float *wsum)
+{
+    if (s < 0 || w <= 0.0f) return;
+    const int c = SDRC_BLOCK_CELLS * s + sdrc_sub(iu, iv);
+    const int n = cell_count[c];
+    if (n <= 0) return;
+    *acc += w * vload3(c, cell_sum);
+    *wsum += w * (float)n;
+}
+
+/* Record k's estimate of the radiance from d (false: none of the cells read holds a sample).
+ * own_slot: the slot of the block of d's own cell (SDRC_SLOT_UNKNOWN: search it). bilinear: the
+ * samples of the 2 x 2 cells whose centres bracket d's octahedral position (indices clamped at the
+ * map's border), each cell's weighted by the bilinear hat at d: sum_c w_c S_c / sum_c w_c n_c (S_c
+ * and n_c the cell's radiance sum and count; a tent-kernel regression, so a cell of few samples
+ * weighs less than a full one). Else the mean of d's own cell. */
+inline int sdrc_record_radiance(__global const uint *key_hi, __global const uint *key_lo,
+                                uint mask, __global const float *cell_sum,
+                                __global const int *cell_count, int k, int res, float3 d,
+                                int own_slot, int bilinear, float3 *L)
+{
+    const float2 x = sdrc_octahedral(d, res);
+    const uint iu = (uint)clamp((int)floor(x.x), 0, res - 1);
+    const uint iv = (uint)clamp((int)floor(x.y), 0, res - 1);
+    const uint own_key = sdrc_block_key(iu, iv);
+    if (own_slot < 0) own_slot = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, own_key);
+    float3 acc = (float3)(0.0f);
+    float wsum = 0.0f;
+    if (!bilinear) {
+        sdrc_bilinear_tap(cell_sum, cell_count, own_slot, iu, iv, 1.0f, &acc, &wsum);
+    } else {
+        const float fx = x.x - 0.5f, fy = x.y - 0.5f;
+        const float x0 = floor(fx), y0 = floor(fy);
+        const float tx = fx - x0, ty = fy - y0;
+        const uint u0 = (uint)clamp((int)x0, 0, res - 1), u1 = (uint)clamp((int)x0 + 1, 0, res - 1);
+        const uint v0 = (uint)clamp((int)y0, 0, res - 1), v1 = (uint)clamp((int)y0 + 1, 0, res - 1);
+        const uint k00 = sdrc_block_key(u0, v0), k10 = sdrc_block_key(u1, v0);
+        const uint k01 = sdrc_block_key(u0, v1), k11 = sdrc_block_key(u1, v1);
+        const int s00 = sdrc_block_slot(key_hi, key_lo, mask, k, k00, own_key, own_slot);
+        const int s10 = k10 == k00 ? s00
+                                   : sdrc_block_slot(key_hi, key_lo, mask, k, k10, own_key, own_slot);
+        const int s01 = k01 == k00 ? s00
+                                   : sdrc_block_slot(key_hi, key_lo, mask, k, k01, own_key, own_slot);
+        const int s11 = k11 == k10 ? s10 : k11 == k01 ? s01
+                                   : sdrc_block_slot(key_hi, key_lo, mask, k, k11, own_key, own_slot);
+        sdrc_bilinear_tap(cell_sum, cell_count, s00, u0, v0, (1.0f - tx) * (1.0f - ty), &acc, &wsum);
+        sdrc_bilinear_tap(cell_sum, cell_count, s10, u1, v0, tx * (1.0f - ty), &acc, &wsum);
+        sdrc_bilinear_tap(cell_sum, cell_count, s01, u0, v1, (1.0f - tx) * ty, &acc, &wsum);
+        sdrc_bilinear_tap(cell_sum, cell_count, s11, u1, v1, tx * ty, &acc, &wsum);
+    }
+    if (!(wsum > 0.0f)) return 0;
+    *L = acc / wsum;
+    return 1;
 }
 
 __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_PIXEL_PARAMS,
@@ -193,7 +295,7 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
                          const int n_split, const int n_light,
                          const int max_pairs, __global const float *item_dir,
                          __global const float *item_wt, __global const int *item_slot,
-                         const int slots_valid,
+                         const int slots_valid, const int bilinear,
                          __global float *out, __global uint *rays, __global int *stats)
 {
     const int w = get_global_id(0);
@@ -224,14 +326,15 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
                 ++lookups;
                 /* a slot found before the fill still holds its key (the table only gains
                  * keys unless it was rebuilt); an absent or unvisited one is searched again */
-                int s = slots_valid && q - pair_start[w] < max_pairs ? slot_of[q - pair_start[w]]
-                                                                     : SDRC_SLOT_UNKNOWN;
-                if (s < 0)
-                    s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, sdrc_cell(d, rec_res[k]));
-                if (s < 0 || cell_count[s] <= 0) continue;
+                const int s = slots_valid && q - pair_start[w] < max_pairs
+                                  ? slot_of[q - pair_start[w]] : SDRC_SLOT_UNKNOWN;
+                float3 Lk;
+                if (!sdrc_record_radiance(key_hi, key_lo, mask, cell_sum, cell_count, k,
+                                          rec_res[k], d, s, bilinear, &Lk))
+                    continue;
                 ++answered;
                 const float wk = pair_w[q];
-                num += wk * vload3(s, cell_sum) / (float)cell_count[s];
+                num += wk * Lk;
                 den += wk;
             }
             float3 L;
@@ -254,23 +357,31 @@ __kernel void sdrc_shade(SCENE_PARAMS, const int n_wave, const int n_dirs, SDRC_
     stats[3 * w + 2] = fallbacks;
 }
 
-/* The lookup alone, for tests and tools: cell, slot (-1: absent), mean and count of the cell of
- * direction q_dir[i] in record q_rec[i]. */
+/* The lookup alone, for tests and tools: cell, block slot (-1: absent), count and mean of the
+ * cell of direction q_dir[i] in record q_rec[i], and the record's bilinear estimate (interp; zero
+ * and interp_ok 0 when none of its cells holds a sample). */
 __kernel void sdrc_lookup(const int n, __global const int *q_rec, __global const float *q_dir,
                           __global const int *rec_res, __global const uint *key_hi,
                           __global const uint *key_lo, const uint mask,
                           __global const float *cell_sum, __global const int *cell_count,
                           __global uint *cell, __global int *slot, __global float *mean,
-                          __global int *count)
+                          __global int *count, __global float *interp, __global int *interp_ok)
 {
     const int i = get_global_id(0);
     if (i >= n) return;
     const int k = q_rec[i];
-    const uint c = sdrc_cell(vload3(i, q_dir), rec_res[k]);
-    const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, c);
-    const int cnt = s >= 0 ? cell_count[s] : 0;
+    const float3 d = vload3(i, q_dir);
+    const uint c = sdrc_cell(d, rec_res[k]);
+    const uint iu = c >> 16, iv = c & 0xFFFFu;
+    const int s = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, sdrc_block_key(iu, iv));
+    const int ci = SDRC_BLOCK_CELLS * s + sdrc_sub(iu, iv);
+    const int cnt = s >= 0 ? cell_count[ci] : 0;
     cell[i] = c;
     slot[i] = s;
     count[i] = cnt;
-    vstore3(cnt > 0 ? vload3(s, cell_sum) / (float)cnt : (float3)(0.0f), i, mean);
+    vstore3(cnt > 0 ? vload3(ci, cell_sum) / (float)cnt : (float3)(0.0f), i, mean);
+    float3 L = (float3)(0.0f);
+    interp_ok[i] = sdrc_record_radiance(key_hi, key_lo, mask, cell_sum, cell_count, k,
+                                        rec_res[k], d, SDRC_SLOT_UNKNOWN, 1, &L);
+    vstore3(L, i, interp);
 }

@@ -11,8 +11,9 @@ import pytest
 
 from pyclrender.cache.sdrc import SDRC, rank_within
 from pyclrender.cache.sdrc_handover import COST_PROBE_STRIDE, HANDOVER_MAX_FACTOR, handover_rays
-from pyclrender.cache.sdrc_cells import (CellTable, cell_resolution, lookup_device,
-                                         octahedral_cell)
+from pyclrender.cache.sdrc_cells import (BLOCK, CellTable, bilinear_reference, block_of,
+                                         cell_resolution, lookup_device, octahedral_cell,
+                                         octahedral_position)
 from pyclrender.cache.sdrc_lobe import (derived_seed, glossy_pixels, probe_directions,
                                         sample_lobes)
 from pyclrender.core.brdf import material_albedo_numpy
@@ -64,7 +65,9 @@ def test_cell_means_on_the_device_equal_a_host_reference(rt, rng):
     want_n = np.bincount(inv)
     want_mean = np.stack([np.bincount(inv, L[:, c].astype(np.float64)) for c in range(3)], 1) \
         / want_n[:, None]
-    assert table.used == len(uk) == int((hi != 0).sum())
+    assert table.cells == len(uk) == int((counts > 0).sum())
+    blocks = np.unique((uk >> 32) << 32 | block_of(uk & 0xFFFFFFFF)[0].astype(np.int64))
+    assert table.used == len(blocks) == int((hi != 0).sum())
     mean, cnt = table.mean(uk >> 32, uk & 0xFFFFFFFF)
     np.testing.assert_array_equal(cnt, want_n)
     np.testing.assert_allclose(mean, want_mean, rtol=1e-5, atol=1e-6)
@@ -72,29 +75,60 @@ def test_cell_means_on_the_device_equal_a_host_reference(rt, rng):
 
 def test_cell_lookup_kernel_equals_brute_force_nearest_cell_search(rt, rng):
     """For each query the kernel's cell is the octahedral cell the numpy mirror computes, and
-    its slot is the one entry of the table holding (record, cell), found by scanning every
-    entry; absent cells and the empty record give slot -1; any work-group size."""
+    its slot is the one entry of the table holding (record, block of the cell), found by
+    scanning every entry; absent cells and the empty record give count 0, absent blocks slot
+    -1; any work-group size."""
     n_rec, n, n_q = (5, 40, 60) if rt.oclgrind else (50, 3000, 20000)
     table, res, rec, d, _ = _filled_table(rt, rng, n_rec, n)
     q_rec = rng.integers(0, n_rec, n_q).astype(np.int32)
     q_dir = unit(rng.normal(size=(n_q, 3))).astype(np.float32)
     q_rec[:10], q_dir[:10] = rec[:10], d[:10]  # stored directions: their cells exist
-    cell, slot, mean, count = lookup_device(table, res, q_rec, q_dir)
+    cell, slot, mean, count, _, _ = lookup_device(table, res, q_rec, q_dir)
     host_cell = octahedral_cell(q_dir, res[q_rec])
     assert np.mean(cell == host_cell) > 0.999  # fp32 on both; at most rare boundary ties
+    bkey, sub = block_of(cell)
     live = np.flatnonzero(table.key_hi)
     match = (table.key_hi[live][None] == (q_rec[:, None] + 1).astype(np.uint32)) & (
-        table.key_lo[live][None] == cell[:, None])
-    found = match.any(axis=1)
-    want = np.where(found, live[np.argmax(match, axis=1)], -1)
+        table.key_lo[live][None] == bkey[:, None])
+    in_table = match.any(axis=1)
+    want = np.where(in_table, live[np.argmax(match, axis=1)], -1)
     np.testing.assert_array_equal(slot, want)
-    assert found[:10].all() and not found[q_rec == n_rec - 1].any()
-    np.testing.assert_array_equal(count[found], table.count[slot[found]])
-    np.testing.assert_allclose(mean[found], table.sum[slot[found]]
-                               / table.count[slot[found]][:, None], rtol=1e-5, atol=1e-6)
+    found = in_table & (table.count[np.maximum(want, 0), sub] > 0)
+    assert found[:10].all() and not in_table[q_rec == n_rec - 1].any()
+    np.testing.assert_array_equal(count[found], table.count[slot[found], sub[found]])
+    np.testing.assert_allclose(mean[found], table.sum[slot[found], sub[found]]
+                               / table.count[slot[found], sub[found]][:, None],
+                               rtol=1e-5, atol=1e-6)
     assert np.all(mean[~found] == 0) and np.all(count[~found] == 0)
     np.testing.assert_array_equal(lookup_device(table, res, q_rec, q_dir, local_size=1)[1], slot)
     assert len(lookup_device(table, res, q_rec[:0], q_dir[:0])[0]) == 0
+
+
+def test_bilinear_lookup_kernel_equals_the_host_definition(rt, rng):
+    """The shade kernel's record estimate (through sdrc_lookup): the samples of the 2 x 2 cells
+    around a direction weighted by the bilinear hat, equals the numpy definition; queries sit
+    next to stored directions, so that most have neighbours in other blocks and some cells of
+    the four are empty."""
+    n_rec, n, n_q = (5, 40, 60) if rt.oclgrind else (50, 3000, 20000)
+    table, res, rec, d, _ = _filled_table(rt, rng, n_rec, n)
+    pick = rng.integers(0, len(rec), n_q)
+    q_rec = rec[pick].astype(np.int32)
+    q_dir = unit(d[pick] + 0.05 * rng.normal(size=(n_q, 3))).astype(np.float32)
+    want, want_ok = bilinear_reference(table, res, q_rec, q_dir)
+    got, ok = lookup_device(table, res, q_rec, q_dir)[4:]
+    assert np.mean(ok == want_ok) > 0.999 and want_ok.mean() > 0.5 and not want_ok.all()
+    both = ok & want_ok
+    close = np.all(np.abs(got[both] - want[both]) <= 1e-4 * np.maximum(want[both], 1), axis=1)
+    assert close.mean() > 0.999  # fp32 floor() at cell-centre ties may pick another pair
+    # the estimate lies between the means it blends, and a uniform table returns its value
+    x, y = octahedral_position(q_dir, res[q_rec])
+    crosses = ((np.floor(x - 0.5).astype(int) + 1) % BLOCK == 0) | \
+        ((np.floor(y - 0.5).astype(int) + 1) % BLOCK == 0)
+    assert crosses[both].any()  # some reads span two blocks
+    flat = CellTable(rt, 16)
+    flat.add(rec, octahedral_cell(d, res[rec]), np.full((len(rec), 3), 0.75, np.float32))
+    got_flat, ok_flat = lookup_device(flat, res, q_rec, q_dir)[4:]
+    np.testing.assert_allclose(got_flat[ok_flat], 0.75, rtol=1e-6)
 
 
 def test_octahedral_cells_group_only_close_directions(rng):
@@ -261,15 +295,16 @@ def test_sdrc_converges_along_the_effort_ladder_and_never_leaves_black_pixels(rt
 
 
 def test_stratified_directions_beat_independent_ones_at_the_same_effort(rt):
-    """A pixel integrates the cache's piecewise-constant cell means over its lobe: its N
-    directions on a shifted lattice (the default) leave far less error than N independent
-    draws of the same cache (same seed, so the same records and cells)."""
+    """With the nearest-cell reconstruction a pixel integrates the cache's piecewise-constant
+    cell means over its lobe: its N directions on a shifted lattice (the default) leave far
+    less error than N independent draws of the same cache (same seed, so the same records and
+    cells). (The bilinear reconstruction is smoother, which narrows the gap.)"""
     if rt.oclgrind:
         pytest.skip("two cached estimates at 128 px; too slow on Oclgrind")
     scene, ds, g, ref = ladder_reference(rt)
     mask = ref.mean(1) > 1e-4
-    err = {s: relmse(SDRC(stratified_directions=s, **CACHE_ONLY).estimate(ds, g, 2, seed=3).image,
-                     ref, mask) for s in (True, False)}
+    err = {s: relmse(SDRC(stratified_directions=s, reconstruction="nearest", **CACHE_ONLY)
+                     .estimate(ds, g, 2, seed=3).image, ref, mask) for s in (True, False)}
     assert err[True] < 0.8 * err[False], err
 
 

@@ -12,15 +12,16 @@ whose loop runs on the device (``kernels/sdrc.cl``).
    chess board whose narrow lobe missed every piece (d = inf) got the largest radius, and served
    neighbours whose lobes do hit a piece with the black sky it saw (a bias floor, not noise).
 2. A record's samples are binned in octahedral directional cells (:mod:`.sdrc_cells`), about
-   M cells to its lobe; a cell answers with the mean of its samples and is refilled until it
-   holds K. Pixels are split into interleaved waves (a seeded hash of the pixel index, so later
+   M cells to its lobe; a cell is refilled until it holds K, and a record answers for a
+   direction with the samples of the 2 x 2 cells around it under a bilinear hat
+   (``reconstruction``). Pixels are split into interleaved waves (a seeded hash of the pixel index, so later
    waves reuse what earlier ones traced). Per wave, kernel ``sdrc_request`` draws each pixel's N
    lobe directions and asks, for each direction that no record answers with a full cell, for one
    sample in the cell of its heaviest up-facing record; the host keeps the first K - count
    requests a cell (in item order: one vectorised pass), traces them from the record
    (radiance_batch) and adds them to the table; kernel ``sdrc_shade`` then shades the wave
    (:mod:`.sdrc_waves`).
-3. L~(w_j) = sum_k w_k mean_k(w_j) / sum_k w_k over the records whose cell holds a sample;
+3. L~(w_j) = sum_k w_k L_k(w_j) / sum_k w_k over the records whose cells hold a sample;
    L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction that no record answers is traced from the
    pixel itself, so no pixel is left black (and a memory cap costs time, not correctness).
 
@@ -58,7 +59,8 @@ from .sdrc_lobe import derived_seed, glossy_pixels, probe_directions, sample_lob
 from .sdrc_waves import DirectionalWaves, rank_within
 
 MAX_SAMPLES_PER_PIXEL = 4096
-INITIAL_TABLE_SLOTS = 1 << 14
+INITIAL_TABLE_SLOTS = 1 << 12  # blocks of cells (sdrc_cells.BLOCK_CELLS each)
+RECONSTRUCTIONS = ("bilinear", "nearest")
 
 
 class SDRC:
@@ -162,6 +164,19 @@ class SDRC:
         points do: gloss-ladder, 512 px, 16 s, side by side, relMSE of the cached Phong 10,
         Phong 30 and Ward 0.3 0.0057, 0.0065, 0.021 against 0.0115, 0.0140, 0.028. The
         hand-over's MC uses the lattice too, as the MC method does.
+    reconstruction : {"bilinear", "nearest"}, default "bilinear"
+        How a record answers for a direction: "nearest", the mean of the direction's own cell;
+        "bilinear", the samples of the 2 x 2 cells around its octahedral position, each cell's
+        weighted by the bilinear hat at the direction (sum w_c S_c / sum w_c n_c, so sparse
+        cells weigh less). The cells are hashed in 4 x 4 blocks, so the four cells mostly cost
+        one search. Paired runs on gloss-ladder at 512 px (same seeds, so the same records and
+        samples; 4 seeds, fixed hand-over), relMSE of the cached Phong 10 / Phong 30 / Ward 0.3
+        against "nearest": 0.86 / 0.94 / 0.77 at effort 6 and 0.89 / 0.91 / 0.85 at effort 3,
+        with the shade stage at 0.75 s instead of 0.54 s of a 5.7 s cache. Weighting the four
+        cell means by the hat alone (not by their counts) gained 0.89 / 0.99 / 0.83 at effort 6.
+        A stochastic choice of one of the four by its hat weight (one lookup) raised the error
+        by 17-33 %. Where a lobe spans few cells (the 128 px test scenes with every material
+        cached, effort 2) "bilinear" can be the worse: 0.0017 against 0.0014.
     device_placement : bool, optional
         Search the pixel-record and record-record neighbours of placement on the device
         (a hashed grid, :mod:`.ball_pairs`) or with host kd-trees; the placement is the same.
@@ -187,7 +202,7 @@ class SDRC:
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
                  uncached_mc_rays_per_effort: float = 64.0,
                  splits: int = 8, light_samples: int = 1,
-                 stratified_directions: bool = True,
+                 stratified_directions: bool = True, reconstruction: str = "bilinear",
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
                  max_total_samples: Optional[int] = None,
@@ -214,6 +229,7 @@ class SDRC:
         self.splits = splits
         self.light_samples = light_samples
         self.stratified_directions = stratified_directions
+        self.reconstruction = reconstruction
         self.device_placement = device_placement
         self.max_samples_per_record = max_samples_per_record
         self.max_total_samples = max_total_samples
@@ -234,6 +250,9 @@ class SDRC:
                              f"{self.handover_time_share!r}")
         for name in ("waves", "max_depth", "max_records_per_pixel", "oversampling"):
             check_positive(name, getattr(self, name), integer=True)
+        if self.reconstruction not in RECONSTRUCTIONS:
+            raise ValueError(f"reconstruction must be one of {', '.join(RECONSTRUCTIONS)}, got "
+                             f"{self.reconstruction!r}")
         for name in ("probe_rays", "min_cache_cells"):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0):
@@ -485,13 +504,15 @@ class _SDRCRun(HandOver, DirectionalWaves):
                 "min_cache_cells": self.o.min_cache_cells,
                 "splits": self.o.splits, "light_samples": self.o.light_samples,
                 "stratified_directions": bool(self.o.stratified_directions),
+                "reconstruction": self.o.reconstruction,
                 "device_placement": self.search_rt is not None,
                 "handover_pixels_per_record": self.o.handover_pixels_per_record,
                 "radius_scale": self.o.radius_scale, "probe_rays": self.o.probe_rays,
                 "probe_widening": self.o.probe_widening, "waves": self.o.waves,
                 "max_samples_per_record": self.o.max_samples_per_record,
                 "max_total_samples": self.o.max_total_samples,
-                "stored_samples": int(self.table.samples), "cells": int(self.table.used),
+                "stored_samples": int(self.table.samples), "cells": int(self.table.cells),
+                "cell_blocks": int(self.table.used),
                 "lookups": self.queries, "traced": dict(self.traced_by),
                 "rays_by_purpose": dict(self.rays_by),
                 "seconds_by_stage": {k: round(v, 4) for k, v in self.stage_s.items()},

@@ -103,6 +103,7 @@ class DirectionalWaves:
                   np.int32(max_pairs), d_item_dir, d_item_wt, d_item_slot,
                   # a grown table was rebuilt: the request's slots no longer hold their keys
                   np.int32(REUSE_REQUEST_SLOTS and self.table.capacity == capacity_before),
+                  np.int32(self.o.reconstruction == "bilinear"),
                   d_image, d_rays, d_stats)
             stats = np.empty((len(wl), 3), np.int32)
             cl.enqueue_copy(rt.queue, stats, d_stats)
