@@ -175,7 +175,7 @@ class SDRC:
         with the shade stage at 0.75 s instead of 0.54 s of a 5.7 s cache. Weighting the four
         cell means by the hat alone (not by their counts) gained 0.89 / 0.99 / 0.83 at effort 6.
         A stochastic choice of one of the four by its hat weight (one lookup) raised the error
-        by 17-33 %. Where a lobe spans few cells (the 128 px test scenes with every material
+        by 19-33 %. Where a lobe spans few cells (the 128 px test scenes with every material
         cached, effort 2) "bilinear" can be the worse: 0.0017 against 0.0014.
     device_placement : bool, optional
         Search the pixel-record and record-record neighbours of placement on the device
