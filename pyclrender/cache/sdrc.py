@@ -78,11 +78,18 @@ class SDRC:
         With stratified directions 8 beats 16 at equal time (relMSE x time over MC's at 16 s,
         three seeds: 0.72, 0.81, 0.77 against 0.92, 0.83, 0.86); splits 4 instead of 8 gave
         0.77, 0.83, 0.78 and samples_per_cell 4 instead of 2 0.77, 0.98, 1.02.
-    samples_per_cell : float, default 2
+    samples_per_cell : float, default 3
         K = max(1, round(samples_per_cell * sqrt(effort))): samples a cell averages before
-        it stops being refilled.
-    tolerance : float, default 1.0
-        Cell size scale: a cell spans tolerance^2 / M of the lobe's solid angle.
+        it stops being refilled. See ``splits`` for the measurement that chose 3 with
+        4 splits (was 2 with 8).
+    tolerance : float, default 0.7
+        Cell size scale: a cell spans tolerance^2 / M of the lobe's solid angle. With the
+        bilinear reconstruction finer cells pay: paired runs on gloss-ladder at 512 px (4
+        seeds, fixed hand-over, splits 8, K 2), relMSE x time of the cached Phong 10 /
+        Phong 30 / Ward 0.3 at 0.7 over 1.0's: 0.61 / 0.82 / 0.52 at effort 3 and 0.74 / 0.95 /
+        0.75 at effort 6 (with the nearest cell 0.90 / 1.11 / 0.91 at effort 6, neutral); 0.8
+        gave 0.83 / 0.86 / 0.56 at effort 3, 0.6 and 0.5 against 0.7 0.93 / 1.08 / 0.96 and
+        1.00 / 1.22 / 0.86.
     radius_scale : float, default 0.5
         a in R = a d_min min(1, sigma_f).
     probe_rays : int, default 16
@@ -145,7 +152,7 @@ class SDRC:
         run about continuous across ``min_cache_cells`` on gloss-ladder at 512 px (the
         time-shared hand-over gave 65-102 rays at efforts 0.8-1.3), which the bench's effort
         calibration needs.
-    splits : int, default 8
+    splits : int, default 4
     light_samples : int, default 1
         The secondary estimator of the cache's traced samples (stored, fallback): the mean
         of ``splits`` continuations sharing the ray, each with ``light_samples`` light samples
@@ -154,7 +161,14 @@ class SDRC:
         512 px (effort 3) splits 1, 2, 4, 8 gave relMSE 0.078, 0.053, 0.047, 0.047 on Phong 10
         and 0.082, 0.069, 0.059, 0.059 on Ward 0.3 for 4-15 % more total time; 4 light samples
         instead gave 0.054 and 0.106. MC itself is best with 1, 1 (splits 2 and 4 cost it 1.3
-        and 2x the relMSE at equal time: a pixel's ray is not reused).
+        and 2x the relMSE at equal time: a pixel's ray is not reused). With the bilinear
+        reconstruction (which pools the samples of 4 cells) and tolerance 0.7, cheaper stored
+        samples and more of them a cell pay: paired runs as for ``tolerance``, relMSE x time
+        of splits 4 with samples_per_cell 3 over splits 8 with 2: 0.93 / 0.90 / 0.73 at
+        effort 3, about 0.8 / 0.85 / 0.67 at 4.5 and 0.91 / 0.95 / 0.80 at 6 (3 seeds); at
+        4.5, against splits 4 with 3: splits 4 with 4 0.95 / 1.04 / 1.08, splits 3 with 4
+        1.04 / 1.09 / 0.90, splits 2 with 4 1.11 / 1.26 / 0.88, splits 4 with 2 1.21 / 1.10 /
+        1.28.
     stratified_directions : bool, default True
         A pixel's N lobe directions are the points of a randomly shifted rank-1 lattice
         (:mod:`pyclrender.core.lattice`) mapped through the lobe's sampling routine, instead of
@@ -193,7 +207,7 @@ class SDRC:
     name = "sdrc"
 
     def __init__(self, cells_per_effort: float = 4.0, oversampling: int = 8,
-                 samples_per_cell: float = 2.0, tolerance: float = 1.0,
+                 samples_per_cell: float = 3.0, tolerance: float = 0.7,
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
@@ -201,7 +215,7 @@ class SDRC:
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
                  uncached_mc_rays_per_effort: float = 64.0,
-                 splits: int = 8, light_samples: int = 1,
+                 splits: int = 4, light_samples: int = 1,
                  stratified_directions: bool = True, reconstruction: str = "bilinear",
                  device_placement: Optional[bool] = None,
                  max_samples_per_record: Optional[int] = None,
