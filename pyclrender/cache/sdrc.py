@@ -106,7 +106,7 @@ class SDRC:
         Interleaved pixel subsets of the directional lazy evaluation.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
-    handover_pixels_per_record : float, default 2
+    handover_pixels_per_record : float, default 4
         A material whose glossy pixels number fewer than this many per record (sharp lobes:
         radii of a pixel or so, so records are hardly shared) is handed over to MC. Measured on
         gloss-ladder at 512 px, equal time: 11 and 24 pixels a record (Phong 10, Ward 0.3)
@@ -120,7 +120,11 @@ class SDRC:
         splits 4 with samples_per_cell 3, 2 pays: bench glossy, two seeds, relMSE x time over
         MC's overall 0.64 / 0.60 at 8 s and 0.66 / 0.56 at 16 s with 2 against 0.82 / 0.73 and
         0.70 / 0.62 with 4; Phong 100 cached 0.43-0.64 of MC, Ward 0.1 0.41-0.76 (handed over
-        0.72-1.14, MC against MC). 1.5 caches the same materials there. Default 2.
+        0.72-1.14, MC against MC); 1.5 caches the same materials there. But on chess at
+        512 px, 2 caches the light squares of the board (Ward 0.08), whose relMSE then came out
+        at 2.2 times MC's at 16 s (0.077 against 0.034; overall 1.64 and 2.45 times MC's
+        relMSE x time at 16 and 8 s), where 4 hands the whole board to MC. So the default stays
+        4, which no scene measured here loses by.
     mc_rays_per_effort : float, default 16
         The least rays per pixel of the MC that takes the handed-over materials
         (round(this * effort)); with ``handover_time_share`` the first batch of them, whose
@@ -215,7 +219,7 @@ class SDRC:
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
                  coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
-                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 2.0,
+                 max_records_per_pixel: int = 4, handover_pixels_per_record: float = 4.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
                  uncached_mc_rays_per_effort: float = 64.0,
