@@ -125,8 +125,16 @@ def set_control(page, element_id, value) -> int:
 
 
 def wait_for_id(page, change_id, timeout=30000):
-    page.wait_for_function("(id) => window.viewer.lastFrame && window.viewer.lastFrame.id >= id",
-                           arg=change_id, timeout=timeout)
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout  # present: the page is
+    try:
+        page.wait_for_function("(id) => window.viewer.lastFrame && "
+                               "window.viewer.lastFrame.id >= id", arg=change_id, timeout=timeout)
+    except PlaywrightTimeout:
+        state = page.evaluate("""() => ({status: document.getElementById('status').textContent,
+            socket: window.viewer.ws ? window.viewer.ws.readyState : null, id: window.viewer.id,
+            frames: window.viewer.frames,
+            last: window.viewer.lastFrame ? window.viewer.lastFrame.id : null})""")
+        pytest.fail(f"no frame for change {change_id} in {timeout / 1000:g} s; page: {state}")
 
 
 def test_page_loads_and_rotation_changes_the_image(chromium, served):
@@ -187,9 +195,15 @@ def test_orbit_exposure_and_environment_controls(chromium, served):
 
 def test_dropped_connection_and_bad_messages_are_survived(chromium, served):
     page = open_page(chromium, served["url"])
-    page.evaluate("window.viewer.ws.close()")
-    page.wait_for_function("document.getElementById('status').textContent === 'connected'",
-                           timeout=30000)
+    # drop the socket, then wait for the page's own reconnect: a new socket, open. The status
+    # alone would race: it reads 'connected' until the dropped socket's close handshake ends, and
+    # a change made meanwhile goes nowhere until the new socket opens. The timeout allows for a
+    # close handshake that the browser gives up on rather than completes.
+    page.evaluate("window.droppedWs = window.viewer.ws; window.droppedWs.close()")
+    page.wait_for_function("window.viewer.ws !== window.droppedWs && "
+                           "window.viewer.ws.readyState === WebSocket.OPEN && "
+                           "document.getElementById('status').textContent === 'connected'",
+                           timeout=90000)
     snapshot(page, "a")
     wait_for_id(page, set_control(page, "rotation", 200))
     snapshot(page, "b")
