@@ -66,13 +66,18 @@ inline float2 sdrc_octahedral(float3 d, int res)
     return (float2)((u + 1.0f) * 0.5f * (float)res, (v + 1.0f) * 0.5f * (float)res);
 }
 
-/* Octahedral cell (iu << 16 | iv) of unit direction d in a res x res grid. */
-inline uint sdrc_cell(float3 d, int res)
+/* The cell (iu << 16 | iv) at octahedral position x in a res x res grid. */
+inline uint sdrc_cell_at(float2 x, int res)
 {
-    const float2 x = sdrc_octahedral(d, res);
     const int iu = clamp((int)floor(x.x), 0, res - 1);
     const int iv = clamp((int)floor(x.y), 0, res - 1);
     return ((uint)iu << 16) | (uint)iv;
+}
+
+/* Octahedral cell (iu << 16 | iv) of unit direction d in a res x res grid. */
+inline uint sdrc_cell(float3 d, int res)
+{
+    return sdrc_cell_at(sdrc_octahedral(d, res), res);
 }
 
 /* The hash key (bu << 16 | bv) of a cell's block, and the cell's index within the block. */
@@ -256,8 +261,7 @@ inline int sdrc_record_radiance(__global const uint *key_hi, __global const uint
                                 int own_slot, int bilinear, float3 *L)
 {
     const float2 x = sdrc_octahedral(d, res);
-    const uint iu = (uint)clamp((int)floor(x.x), 0, res - 1);
-    const uint iv = (uint)clamp((int)floor(x.y), 0, res - 1);
+    const uint c = sdrc_cell_at(x, res), iu = c >> 16, iv = c & 0xFFFFu;
     const uint own_key = sdrc_block_key(iu, iv);
     if (own_slot < 0) own_slot = sdrc_find(key_hi, key_lo, mask, (uint)k + 1u, own_key);
     float3 acc = (float3)(0.0f);

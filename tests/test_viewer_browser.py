@@ -8,7 +8,6 @@ Without Chromium (or Playwright) the browser tests skip with the reason, except 
 environment variable CI is set: there they fail, so CI cannot pass without running them.
 """
 import http.client
-import json
 import os
 import re
 import shutil
