@@ -102,8 +102,16 @@ class SDRC:
         A pixel needs this weight sum, else a record is made there.
     normal_deg : float, default 20
         Normal deviation at which a record's weight reaches 0.
-    waves : int, default 8
-        Interleaved pixel subsets of the directional lazy evaluation.
+    waves : int, default 4
+        Interleaved pixel subsets of the directional lazy evaluation: a later wave reuses the
+        cells an earlier one filled, and each wave costs a request, a fill and a shade pass.
+        Paired runs on gloss-ladder at 512 px (relMSE x time of the cached Phong 10 / Phong 30
+        / Ward 0.3 over 8 waves', fixed hand-over): 4 waves 0.71 / 0.90 / 0.81 at effort 3.7
+        (3 seeds), 0.80 / 0.94 / 0.87 at 4.5 (6 seeds), 0.80 / 0.85 / 0.92 and 0.78 / 0.79 /
+        1.35 at 6 (seeds 4-8 and 1-3); 3 waves 0.80 / 0.84 / 0.94 at 4.5, 2 0.79 / 0.86 /
+        0.82 and 1 1.05 / 1.04 / 1.19 at 3.7, 16 1.27 / 1.10 / 1.16. With 4 the cache stored
+        about 4 % more samples, in 5-10 % less time (fewer passes); why the error falls by
+        more than that was not measured.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
     handover_pixels_per_record : float, default 4
@@ -218,7 +226,7 @@ class SDRC:
                  samples_per_cell: float = 3.0, tolerance: float = 0.7,
                  radius_scale: float = 0.5, probe_rays: int = 16, probe_widening: float = 16.0,
                  r_min_px: float = 0.5, r_max_px: float = 16.0,
-                 coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 8,
+                 coverage: float = 0.5, normal_deg: float = 20.0, waves: int = 4,
                  max_records_per_pixel: int = 4, handover_pixels_per_record: float = 4.0,
                  mc_rays_per_effort: float = 16.0, handover_time_share: bool = True,
                  cache_time_share: float = 1.0, min_cache_cells: int = 4,
