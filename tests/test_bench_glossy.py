@@ -4,6 +4,7 @@ import argparse
 import csv
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from PIL import Image
 from pyclrender.benchmarks import glossy_reference as gref
 from pyclrender.benchmarks.glossy import (COLUMNS, MATERIAL_COLUMNS, PLANNED_METHODS, CostModel,
                                           bench_glossy, calibrate, check_budgets, split_methods)
-from pyclrender.benchmarks.glossy_charts import glossiest_window
+from pyclrender.benchmarks.glossy_charts import glossiest_window, plot_error_vs_time
 from pyclrender.cli import UsageError, add_device_option
 from pyclrender.cli.bench_glossy import add_parser
 from pyclrender.device import all_devices, is_pocl
@@ -240,6 +241,18 @@ def test_harness_reports_an_unregistered_method_as_skipped(rt, tmp_path, monkeyp
     assert "sdrc" in json.loads((tmp_path / "summary.json").read_text())["skipped"]
     assert any("sdrc" in msg and "skipped" in msg for msg in messages)
     assert not list(tmp_path.glob("sdrc_*.exr"))
+
+
+def test_chart_with_nothing_above_the_noise_floor_says_so(tmp_path):
+    """Errors at or below the reference's noise (0 or negative after it is subtracted) have no
+    place on log axes: the chart says so instead of drawing empty axes with an empty legend
+    (matplotlib warned about that legend in the harness tests)."""
+    rows = [{"method": m, "budget_s": 1.0, "time_s": 0.5, "relmse_glossy": e, "relmse_beauty": e}
+            for m, e in (("mc", 0.0), ("sdrc", -1e-6))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plot_error_vs_time(tmp_path / "chart.png", rows, "flat")
+    assert Image.open(tmp_path / "chart.png").size[0] > 0
 
 
 def test_bad_sizes_are_refused(tmp_path):

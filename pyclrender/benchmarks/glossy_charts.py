@@ -60,7 +60,11 @@ def plot_error_vs_time(path, rows: Sequence[Mapping], title: str) -> None:
         ax.set_xlabel("time (s); ticks at the budgets")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+        if ax.get_lines():
+            ax.legend()
+        else:  # every error at or below the reference's noise floor: nothing to draw on log axes
+            ax.text(0.5, 0.5, "no error above the reference's noise to plot",
+                    transform=ax.transAxes, ha="center", va="center")
     fig.suptitle(title)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
