@@ -110,8 +110,8 @@ class SDRC:
         (3 seeds), 0.80 / 0.94 / 0.87 at 4.5 (6 seeds), 0.80 / 0.85 / 0.92 and 0.78 / 0.79 /
         1.35 at 6 (seeds 4-8 and 1-3); 3 waves 0.80 / 0.84 / 0.94 at 4.5, 2 0.79 / 0.86 /
         0.82 and 1 1.05 / 1.04 / 1.19 at 3.7, 16 1.27 / 1.10 / 1.16. With 4 the cache stored
-        about 4 % more samples, in 5-10 % less time (fewer passes); why the error falls by
-        more than that was not measured.
+        about 4 % more samples, in 11 % less to 2 % more time across these runs (fewer
+        passes, more samples traced); why the error falls by more than that was not measured.
     max_records_per_pixel : int, default 4
         Only the records with the largest weights at a pixel contribute.
     handover_pixels_per_record : float, default 4
