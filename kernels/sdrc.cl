@@ -18,14 +18,15 @@
  *                 a request for a new sample in the cell of the heaviest up-facing record
  *                 (compacted with an atomic counter; the host sorts by item id, so the order of
  *                 the atomics does not matter);
- *   sdrc_cells_add scatter the wave's new samples into the table (one work item a slot);
+ *   sdrc_cells_add scatter the wave's new block keys and samples into the table (one work
+ *                 item a new key and a changed cell);
  *                 It also keeps, per item, w_j, its weight and the slots it found, for:
  *   sdrc_shade    one work item per wave pixel: L~(w_j) = sum_k w_k L_k(w_j) / sum w_k over
  *                 the records whose cells around w_j hold a sample, L_k the samples of
  *                 the 2 x 2 cells around w_j's octahedral position weighted by the bilinear
  *                 hat (see sdrc_record_radiance; bilinear = 0: the mean of w_j's own cell);
- *                 a direction no record answers is
- *                 traced from the pixel itself (so no pixel is left black);
+ *                 a direction no record answers is traced from the pixel itself (so no pixel
+ *                 is left black);
  *                 L_o = 1/N sum_j f cos L~(w_j) / pdf_j. It reuses the request's lobe samples
  *                 (no second draw and BSDF evaluation) and slots (the fill only adds keys, so a
  *                 found slot stays valid unless the table was rebuilt: the host says which);

@@ -14,13 +14,13 @@ whose loop runs on the device (``kernels/sdrc.cl``).
 2. A record's samples are binned in octahedral directional cells (:mod:`.sdrc_cells`), about
    M cells to its lobe; a cell is refilled until it holds K, and a record answers for a
    direction with the samples of the 2 x 2 cells around it under a bilinear hat
-   (``reconstruction``). Pixels are split into interleaved waves (a seeded hash of the pixel index, so later
-   waves reuse what earlier ones traced). Per wave, kernel ``sdrc_request`` draws each pixel's N
-   lobe directions and asks, for each direction that no record answers with a full cell, for one
-   sample in the cell of its heaviest up-facing record; the host keeps the first K - count
-   requests a cell (in item order: one vectorised pass), traces them from the record
-   (radiance_batch) and adds them to the table; kernel ``sdrc_shade`` then shades the wave
-   (:mod:`.sdrc_waves`).
+   (``reconstruction``). Pixels are split into interleaved waves (a seeded hash of the pixel
+   index, so later waves reuse what earlier ones traced). Per wave, kernel ``sdrc_request``
+   draws each pixel's N lobe directions and asks, for each direction that no record answers
+   with a full cell, for one sample in the cell of its heaviest up-facing record; the host
+   keeps the first K - count requests a cell (in item order: one vectorised pass), traces them
+   from the record (radiance_batch) and adds them to the table; kernel ``sdrc_shade`` then
+   shades the wave (:mod:`.sdrc_waves`).
 3. L~(w_j) = sum_k w_k L_k(w_j) / sum_k w_k over the records whose cells hold a sample;
    L_o = 1/N sum_j f cos L~(w_j) / pdf_j. A direction that no record answers is traced from the
    pixel itself, so no pixel is left black (and a memory cap costs time, not correctness).

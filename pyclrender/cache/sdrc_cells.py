@@ -202,10 +202,15 @@ class CellTable:
         record = np.asarray(record, np.int64)
         if len(record) == 0:
             return
-        hi, lo, sub = self._block_keys(record, cell)
-        key = (hi.astype(np.uint64) << np.uint64(32)) | lo.astype(np.uint64)
-        uk, inv = np.unique(key, return_inverse=True)
-        inv = inv.reshape(-1)
+        # one pass over the samples groups them by cell; their blocks come from the (fewer)
+        # distinct cells
+        key = (_u32(record + 1).astype(np.uint64) << np.uint64(32)) | _u32(cell).astype(np.uint64)
+        ucell_key, cinv = np.unique(key, return_inverse=True)
+        cinv = cinv.reshape(-1)
+        chi = (ucell_key >> np.uint64(32)).astype(np.uint32)
+        blo, sub = block_of((ucell_key & np.uint64(0xFFFFFFFF)).astype(np.uint32))
+        uk, binv = np.unique((chi.astype(np.uint64) << np.uint64(32)) | blo.astype(np.uint64),
+                             return_inverse=True)
         uhi = (uk >> np.uint64(32)).astype(np.uint32)
         ulo = (uk & np.uint64(0xFFFFFFFF)).astype(np.uint32)
         slot = self.find(uhi, ulo)
@@ -218,9 +223,7 @@ class CellTable:
                 slot = self.find(uhi, ulo)
             new_slots = self._place(uhi[new], ulo[new])
             slot[new] = new_slots
-        flat = slot[inv] * BLOCK_CELLS + sub      # each sample's cell in the flat arrays
-        ucell, cinv = np.unique(flat, return_inverse=True)
-        cinv = cinv.reshape(-1)
+        ucell = slot[binv.reshape(-1)] * BLOCK_CELLS + sub   # each cell's index in the flat arrays
         rad = np.asarray(radiance, np.float64)
         add_sum = np.stack([np.bincount(cinv, rad[:, c], len(ucell)) for c in range(3)],
                            axis=1).astype(np.float32)
